@@ -1,0 +1,395 @@
+"""`wingflap check FMU...`: FMI 2.0 compliance checks of co-simulation FMUs.
+
+Per FMU, each check passes, fails or is skipped (a skip says why and counts
+as a failure unless the check was named with ``--skip``):
+
+  validate    fmpy's validation of modelDescription.xml: no problems
+  vdmcheck    VDMCheck2 (INTO-CPS, VDM-SL model of the FMI 2.0 static
+              semantics): "No errors found."
+  host        a plain C importer (tests/fuzz/check_host.c, compiled now with
+              the system cc): instantiate, set every parameter to its start
+              value, initialise, step to the default stop time reading every
+              output, get/set and (de)serialise the FMU state where the FMU
+              claims it, reset, run again, terminate, free; twice in one
+              process, then two instances at once.  pythonfmu FMUs run with
+              the preload recipe (libpython, PYTHONHOME, PYTHONPATH).
+  cosim       libcosimpy (libcosim, FMI Library based): load, a few steps
+  crosscheck  with --cross-check DIR only: DIR/<Model>/ (written by
+              ``build_fmu.py --cross-check DIR``) agrees with a fresh run
+
+Exit status: 0 all passed, 1 some check failed or was skipped, 2 bad usage.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import zipfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from .paths import REPO
+
+CHECKS = ("validate", "vdmcheck", "host", "cosim", "crosscheck")
+VDMCHECK_VERSION = "1.1.3"
+HOST_SOURCE = REPO / "tests" / "fuzz" / "check_host.c"
+VDMCHECK_FETCH = REPO / ".ci" / "vdmcheck.sh"
+# Generous: the slowest check (a pythonfmu FMU in the C host, 6 runs to the
+# stop time) takes seconds; a hang must end as a failure, not block CI.
+TIMEOUT_S = 300
+
+
+@dataclass
+class Result:
+    check: str
+    status: str  # "pass", "fail" or "skipped"
+    detail: str = ""
+
+
+@dataclass
+class Report:
+    fmu: str
+    model: str = ""
+    results: list = field(default_factory=list)
+
+    def ok(self, skip=()) -> bool:
+        return all(r.status == "pass" or (r.status == "skipped" and r.check in skip)
+                   for r in self.results)
+
+
+# ------------------------------------------------------------------ helpers
+
+def model_description(fmu: Path):
+    from fmpy import read_model_description
+    return read_model_description(str(fmu), validate=False)
+
+
+def is_pythonfmu(md) -> bool:
+    return (md.generationTool or "").lower().startswith("pythonfmu")
+
+
+def python_preload_env(base: dict | None = None) -> dict:
+    """Environment under which a C host can run a pythonfmu FMU.
+
+    The FMU's binary embeds CPython but does not link libpython: the host
+    process must provide it (LD_PRELOAD) and tell the interpreter where its
+    standard library (PYTHONHOME) and packages (PYTHONPATH) are.
+    """
+    env = dict(os.environ if base is None else base)
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    lib = Path(libdir) / (sysconfig.get_config_var("LDLIBRARY") or "")
+    if lib.suffix != ".so" and not lib.name.endswith(".so.1.0"):
+        raise RuntimeError(f"this Python has no shared libpython ({lib}); "
+                           "a pythonfmu FMU cannot run in a C host")
+    env["LD_PRELOAD"] = " ".join(x for x in (str(lib), env.get("LD_PRELOAD", "")) if x)
+    env["PYTHONHOME"] = sys.base_prefix
+    paths = [p for p in sys.path if p and Path(p).is_dir()]
+    env["PYTHONPATH"] = os.pathsep.join(paths)
+    return env
+
+
+def _type_code(variable) -> str | None:
+    return {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B"}.get(variable.type)
+
+
+def _start(variable) -> float:
+    s = variable.start
+    if s is None:
+        return 0.0
+    if variable.type == "Boolean":
+        return 1.0 if str(s).lower() in ("true", "1") else 0.0
+    return float(s)
+
+
+def host_spec(fmu_dir: Path, md) -> str:
+    """The spec file of check_host.c for an unpacked FMU (see that file)."""
+    cs = md.coSimulation
+    if cs is None:
+        raise ValueError("not a co-simulation FMU")
+    library = fmu_dir / "binaries" / "linux64" / f"{cs.modelIdentifier}.so"
+    if not library.is_file():
+        raise FileNotFoundError(f"no linux64 binary {library.relative_to(fmu_dir)}")
+    de = md.defaultExperiment
+    start = float(de.startTime) if de and de.startTime is not None else 0.0
+    stop = float(de.stopTime) if de and de.stopTime is not None else start + 1.0
+    step = float(de.stepSize) if de and de.stepSize is not None else (stop - start) / 1000
+    lines = [f"library {library}", f"guid {md.guid}",
+             f"resources {(fmu_dir / 'resources').as_uri()}",
+             f"time {start!r} {stop!r} {step!r}",
+             f"state {int(bool(cs.canGetAndSetFMUstate))} {int(bool(cs.canSerializeFMUstate))}"]
+    for v in md.modelVariables:
+        code = _type_code(v)
+        if code is None:
+            continue
+        if v.causality == "parameter" and v.variability in ("fixed", "tunable") and v.start is not None:
+            lines.append(f"param {code} {v.valueReference} {_start(v)!r}")
+        elif v.causality == "input":
+            # Real inputs get a small wiggle around their start (the host adds
+            # amp*sin(7.3 t)) so that a run has non-trivial outputs to compare.
+            amp = 0.01 * max(1.0, abs(_start(v))) if code == "R" else 0.0
+            lines.append(f"input {code} {v.valueReference} {_start(v)!r} {amp!r}")
+        elif v.causality == "output":
+            lines.append(f"output {code} {v.valueReference}")
+    return "\n".join(lines) + "\n"
+
+
+_host_binary: Path | None = None
+
+
+def build_host(workdir: Path) -> Path:
+    """Compile check_host.c with the system cc (once per process)."""
+    global _host_binary
+    if _host_binary and _host_binary.exists():
+        return _host_binary
+    if not HOST_SOURCE.is_file():
+        raise FileNotFoundError(f"C host source {HOST_SOURCE} is missing (wingflap check needs "
+                                "the repository checkout)")
+    cc = os.environ.get("CC", "cc")
+    if not shutil.which(cc):
+        raise FileNotFoundError(f"no C compiler {cc!r} on PATH")
+    import fmpy
+    include = Path(fmpy.__file__).parent / "c-code"
+    out = workdir / "check_host"
+    cmd = [cc, "-std=c99", "-D_POSIX_C_SOURCE=200809L", "-O1", "-g", "-Wall", "-Werror",
+           f"-I{include}", str(HOST_SOURCE), "-o", str(out), "-ldl", "-lm"]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode:
+        raise RuntimeError(f"compiling the C host failed: {' '.join(cmd)}\n{p.stderr}")
+    _host_binary = out
+    return out
+
+
+def _tail(text: str, n: int = 25) -> str:
+    lines = text.strip().splitlines()
+    return "\n".join(lines[-n:])
+
+
+# ------------------------------------------------------------------- checks
+
+def check_validate(fmu: Path) -> Result:
+    from fmpy.validation import validate_fmu
+    try:
+        problems = validate_fmu(str(fmu))
+    except Exception as e:  # a broken archive is a failure, not a crash
+        return Result("validate", "fail", f"fmpy could not read the FMU: {e}")
+    if problems:
+        return Result("validate", "fail", "\n".join(problems))
+    return Result("validate", "pass", "fmpy: no problems")
+
+
+def find_vdmcheck(jar: str | None = None, fetch: bool = True) -> Path:
+    """Path of vdmcheck2.jar: given, $VDMCHECK_JAR, the cache, or fetched by
+    .ci/vdmcheck.sh (mvn, Maven Central).  Raises FileNotFoundError saying why."""
+    jar = jar or os.environ.get("VDMCHECK_JAR")
+    if jar:
+        if not Path(jar).is_file():
+            raise FileNotFoundError(f"VDMCheck2 jar {jar} does not exist")
+        return Path(jar)
+    cache = Path(os.environ.get("VDMCHECK_CACHE")
+                 or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wingflap")
+    cached = cache / f"vdmcheck-{VDMCHECK_VERSION}" / "vdmcheck2.jar"
+    if cached.is_file():
+        return cached
+    if not fetch:
+        raise FileNotFoundError(f"no VDMCheck2 jar at {cached}")
+    if not VDMCHECK_FETCH.is_file():
+        raise FileNotFoundError(f"no VDMCheck2 jar at {cached}; pass --vdmcheck-jar or set VDMCHECK_JAR")
+    if not shutil.which("mvn"):
+        raise FileNotFoundError(f"no VDMCheck2 jar at {cached} and no mvn to fetch it "
+                                f"({VDMCHECK_FETCH.name} needs mvn)")
+    p = subprocess.run(["bash", str(VDMCHECK_FETCH)], capture_output=True, text=True, timeout=600)
+    if p.returncode or not p.stdout.strip():
+        raise FileNotFoundError(f"fetching VDMCheck2 failed: {_tail(p.stderr, 5)}")
+    return Path(p.stdout.strip().splitlines()[-1])
+
+
+def check_vdmcheck(fmu: Path, jar: str | None = None) -> Result:
+    if not shutil.which("java"):
+        return Result("vdmcheck", "skipped", "java is not installed")
+    try:
+        path = find_vdmcheck(jar)
+    except FileNotFoundError as e:
+        return Result("vdmcheck", "skipped", str(e))
+    try:
+        p = subprocess.run(["java", "-jar", str(path), str(Path(fmu).resolve())],
+                           capture_output=True, text=True, timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        return Result("vdmcheck", "fail", f"VDMCheck2 did not finish in {TIMEOUT_S} s")
+    out = (p.stdout + p.stderr).strip()
+    if p.returncode == 0 and "No errors found." in out:
+        return Result("vdmcheck", "pass", f"VDMCheck2 {VDMCHECK_VERSION}: no errors found")
+    return Result("vdmcheck", "fail", out or f"VDMCheck2 exit status {p.returncode}")
+
+
+def check_host(fmu: Path, workdir: Path) -> Result:
+    try:
+        md = model_description(fmu)
+        unpacked = workdir / f"unpacked-{Path(fmu).stem}"
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(unpacked)
+        spec = workdir / f"{Path(fmu).stem}.spec"
+        spec.write_text(host_spec(unpacked, md))
+        binary = build_host(workdir)
+        env = python_preload_env() if is_pythonfmu(md) else dict(os.environ)
+    except (OSError, ValueError, RuntimeError, zipfile.BadZipFile) as e:
+        return Result("host", "fail", str(e))
+    try:
+        p = subprocess.run([str(binary), str(spec)], capture_output=True, text=True,
+                           timeout=TIMEOUT_S, env=env)
+    except subprocess.TimeoutExpired:
+        return Result("host", "fail", f"the C host did not finish in {TIMEOUT_S} s (hang?)")
+    lines = p.stdout.strip().splitlines()
+    if p.returncode == 0 and lines and lines[-1].startswith("PASS"):
+        recipe = " (pythonfmu preload recipe)" if is_pythonfmu(md) else ""
+        return Result("host", "pass", f"C host{recipe}: {len(lines) - 1} checks passed")
+    if p.returncode < 0:
+        why = f"the C host died with signal {-p.returncode}"
+    else:
+        why = f"the C host exit status {p.returncode}"
+    fails = [ln for ln in lines if ln.startswith("FAIL")]
+    return Result("host", "fail", "\n".join([why] + fails[:20] + [_tail(p.stderr, 10)]))
+
+
+COSIM_CHILD = r"""
+import sys
+from libcosimpy.CosimLogging import log_output_level, CosimLogLevel
+log_output_level(CosimLogLevel.WARNING)
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimSlave import CosimLocalSlave
+from libcosimpy.CosimObserver import CosimObserver
+from libcosimpy.CosimEnums import CosimExecutionState, CosimErrorCode
+fmu, step, n = sys.argv[1], float(sys.argv[2]), int(sys.argv[3])
+ex = CosimExecution.from_step_size(step_size=int(round(step * 1e9)))
+index = ex.add_local_slave(CosimLocalSlave(fmu_path=fmu, instance_name="check"))
+assert index >= 0, "libcosim could not load the FMU"
+obs = CosimObserver.create_last_value()
+ex.add_observer(obs)
+outputs = [v.reference for v in ex.slave_variables(index)
+           if v.causality == 2 and v.type == 0]  # output, Real
+assert ex.step(n), "cosim_execution_step failed"
+status = ex.status()
+assert status.error_code == CosimErrorCode.SUCCESS.value or status.error_code == CosimErrorCode.SUCCESS, status
+values = obs.last_real_values(index, outputs)
+print(f"stepped {n} x {step} s to t = {status.current_time / 1e9} s, {len(values)} Real outputs read")
+"""
+
+
+def check_cosim(fmu: Path) -> Result:
+    try:
+        import libcosimpy  # noqa: F401
+    except ImportError:
+        return Result("cosim", "skipped", "libcosimpy is not installed (pip install libcosimpy)")
+    md = model_description(fmu)
+    de = md.defaultExperiment
+    step = float(de.stepSize) if de and de.stepSize else 1e-3
+    try:
+        p = subprocess.run([sys.executable, "-c", COSIM_CHILD, str(Path(fmu).resolve()), repr(step), "10"],
+                           capture_output=True, text=True, timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        return Result("cosim", "fail", f"libcosimpy did not finish in {TIMEOUT_S} s")
+    if p.returncode == 0:
+        return Result("cosim", "pass", "libcosimpy: " + p.stdout.strip().splitlines()[-1])
+    why = f"signal {-p.returncode}" if p.returncode < 0 else f"exit status {p.returncode}"
+    return Result("cosim", "fail", f"libcosimpy run ended with {why}\n{_tail(p.stderr, 15)}")
+
+
+def check_crosscheck(fmu: Path, folder: Path) -> Result:
+    from . import crosscheck
+    try:
+        problems = crosscheck.check_folder(folder, fmu)
+    except (OSError, ValueError) as e:
+        return Result("crosscheck", "fail", str(e))
+    if problems:
+        return Result("crosscheck", "fail", "\n".join(problems))
+    return Result("crosscheck", "pass", f"{folder} agrees with a fresh simulation")
+
+
+def check_fmu(fmu: Path, skip=(), cross_check: Path | None = None,
+              vdmcheck_jar: str | None = None, workdir: Path | None = None) -> Report:
+    """Run every check not in ``skip`` on one FMU."""
+    fmu = Path(fmu)
+    report = Report(str(fmu))
+    if not fmu.is_file():
+        report.results.append(Result("validate", "fail", f"no such file: {fmu}"))
+        return report
+    try:
+        report.model = model_description(fmu).modelName
+    except Exception as e:
+        report.results.append(Result("validate", "fail", f"cannot read modelDescription.xml: {e}"))
+        return report
+    own_tmp = workdir is None
+    workdir = Path(tempfile.mkdtemp(prefix="wingflap-check-")) if own_tmp else Path(workdir)
+    try:
+        for name in CHECKS:
+            if name in skip:
+                report.results.append(Result(name, "skipped", "--skip " + name))
+                continue
+            if name == "validate":
+                report.results.append(check_validate(fmu))
+            elif name == "vdmcheck":
+                report.results.append(check_vdmcheck(fmu, vdmcheck_jar))
+            elif name == "host":
+                report.results.append(check_host(fmu, workdir))
+            elif name == "cosim":
+                report.results.append(check_cosim(fmu))
+            elif name == "crosscheck" and cross_check is not None:
+                report.results.append(check_crosscheck(fmu, Path(cross_check) / report.model))
+    finally:
+        if own_tmp:
+            shutil.rmtree(workdir, ignore_errors=True)
+    return report
+
+
+def format_report(report: Report, skip=()) -> str:
+    head = f"{'PASS' if report.ok(skip) else 'FAIL'}  {report.model or '?'}  {report.fmu}"
+    lines = [head]
+    for r in report.results:
+        detail = r.detail.strip().splitlines() or [""]
+        lines.append(f"  {r.status:<8} {r.check:<11} {detail[0]}")
+        lines += [f"  {'':<8} {'':<11} {d}" for d in detail[1:]]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="wingflap check", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("fmus", nargs="*", type=Path, metavar="FMU")
+    ap.add_argument("--json", action="store_true", help="print one JSON document instead of text")
+    ap.add_argument("--skip", action="append", default=[], metavar="NAME", choices=CHECKS,
+                    help="do not run check NAME (repeatable): " + ", ".join(CHECKS))
+    ap.add_argument("--cross-check", type=Path, metavar="DIR", default=None,
+                    help="also compare DIR/<Model>/ (from build_fmu.py --cross-check DIR) with a fresh "
+                         "run; with no FMU given, check every DIR/<Model>/<Model>.fmu")
+    ap.add_argument("--vdmcheck-jar", default=None, metavar="JAR",
+                    help="VDMCheck2 jar (default: $VDMCHECK_JAR, the cache, or fetched with mvn)")
+    args = ap.parse_args(argv)
+    fmus = list(args.fmus)
+    if not fmus and args.cross_check:
+        fmus = sorted(Path(args.cross_check).glob("*/*.fmu"))
+    if not fmus:
+        ap.print_usage(sys.stderr)
+        print("wingflap check: no FMU given", file=sys.stderr)
+        return 2
+    skip = tuple(args.skip)
+    workdir = Path(tempfile.mkdtemp(prefix="wingflap-check-"))
+    try:
+        reports = [check_fmu(f, skip, args.cross_check, args.vdmcheck_jar, workdir) for f in fmus]
+    finally:
+        shutil.rmtree(workdir, ignore_errors=True)
+    ok = all(r.ok(skip) for r in reports)
+    if args.json:
+        doc = {"ok": ok, "skip": list(skip),
+               "fmus": [dict(fmu=r.fmu, model=r.model, ok=r.ok(skip),
+                             checks=[asdict(x) for x in r.results]) for r in reports]}
+        print(json.dumps(doc, indent=2))
+    else:
+        for r in reports:
+            print(format_report(r, skip))
+        n_ok = sum(r.ok(skip) for r in reports)
+        print(f"{n_ok} of {len(reports)} FMU(s) passed")
+    return 0 if ok else 1
