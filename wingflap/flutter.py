@@ -20,8 +20,8 @@ every crossing of Re(p) = 0 is found in both directions and refined by brentq.
 Mode labels ("plunge", "pitch", "flap") come from the dominant degree of
 freedom of each mode's eigenvector at the lowest speed of the sweep, measured
 by its share of kinetic energy M_s[i, i] |q_i|^2; the two real aerodynamic lag
-roots of the eigen method are labelled "lag-1", "lag-2" and are reported only
-if one crosses zero (a divergence).
+roots of the eigen method are labelled "lag-1", "lag-2"; a real root crossing
+zero is reported as mode "divergence" (static divergence, frequency 0).
 
 ``flutter_speed(params)`` -- what other modules call "V_F" -- is the
 BENDING-TORSION flutter speed: the lowest speed at which a mode that is not the
@@ -218,7 +218,9 @@ def _crossings_of(sweep: Sweep, refine, only=None) -> list:
             f = refine(i, Va, Vb, sweep.roots[j, i], sweep.roots[j + 1, i])
             Vc = scipy.optimize.brentq(lambda V: f(V).real, Va, Vb, xtol=XTOL_M_S, rtol=1e-14)
             root = f(Vc)
-            out.append(Crossing(label, float(Vc), float(ft_per_s(Vc)), float(abs(root.imag)),
+            # a real (lag) root through zero is a static divergence, not a flutter mode
+            name = "divergence" if label.startswith("lag") else label
+            out.append(Crossing(name, float(Vc), float(ft_per_s(Vc)), float(abs(root.imag)),
                                 "onset" if re[j, i] < 0 else "recovery", sweep.method))
     # a mode whose pair coalesced on the real axis appears twice; keep one of each
     unique = {}
@@ -396,7 +398,9 @@ def _wanted(label: str, mode: str | None) -> bool:
     if mode is None:
         return True
     if mode == BENDING_TORSION:
-        return not (label.startswith("flap") or label.startswith("lag"))
+        return not (label.startswith(("flap", "lag", "divergence")))
+    if mode == "divergence":
+        return label.startswith("lag") or label == "divergence"
     return label == mode
 
 
