@@ -298,9 +298,10 @@ def check_cosim(fmu: Path) -> Result:
     return Result("cosim", "fail", f"libcosimpy run ended with {why}\n{_tail(p.stderr, 15)}")
 
 
-def check_crosscheck(fmu: Path, folder: Path) -> Result:
+def check_crosscheck(fmu: Path, out_dir: Path, model: str) -> Result:
     from . import crosscheck
     try:
+        folder = crosscheck.find_folder(out_dir, model)
         problems = crosscheck.check_folder(folder, fmu)
     except (OSError, ValueError) as e:
         return Result("crosscheck", "fail", str(e))
@@ -338,7 +339,7 @@ def check_fmu(fmu: Path, skip=(), cross_check: Path | None = None,
             elif name == "cosim":
                 report.results.append(check_cosim(fmu))
             elif name == "crosscheck" and cross_check is not None:
-                report.results.append(check_crosscheck(fmu, Path(cross_check) / report.model))
+                report.results.append(check_crosscheck(fmu, Path(cross_check), report.model))
     finally:
         if own_tmp:
             shutil.rmtree(workdir, ignore_errors=True)
@@ -370,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     fmus = list(args.fmus)
     if not fmus and args.cross_check:
-        fmus = sorted(Path(args.cross_check).glob("*/*.fmu"))
+        fmus = sorted(Path(args.cross_check).rglob("*.fmu"))
     if not fmus:
         ap.print_usage(sys.stderr)
         print("wingflap check: no FMU given", file=sys.stderr)
