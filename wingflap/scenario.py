@@ -1,0 +1,781 @@
+"""Scenario files (TOML) -> validated :class:`Scenario` objects.
+
+A scenario names FMU instances, their parameters, the connections between
+them, the time grid and what to record; optionally variants (``[[case]]``)
+and a sweep (``[sweep]``). The file format is documented in
+``docs/scenarios.md``. Everything is checked here, against the FMUs'
+modelDescription.xml, before any FMU runs; every error is a
+:class:`ScenarioError` naming the file, the key and what is wrong.
+
+API (stable, also used by wingflap.ssp):
+    load(path, dist=None, build=True, overrides=None, stop=None) -> Scenario
+    Scenario.variants() -> list[Scenario]   concrete runs (cases x sweep points)
+    Scenario.fmus: {instance: Instance(path, parameters (SI), model)}
+    Scenario.connections, .start, .stop, .segments [(until, step)], .record
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from . import units as _units
+from .paths import dist_dir
+
+PLANT_MODEL = "WingFlap"
+ALGORITHMS = ("gauss-seidel", "jacobi")
+SETTABLE = ("parameter", "input")
+TOP_KEYS = {"name", "description", "master", "parameters", "fmu", "connection", "record",
+            "output", "case", "sweep", "plot", "metrics"}
+
+
+class ScenarioError(ValueError):
+    """A bad scenario: ``file``, ``key`` (dotted path in the file) and ``message``."""
+
+    def __init__(self, file, key: str, message: str):
+        self.file, self.key, self.message = str(file), key, message
+        where = f"{self.file}: {key}: " if key else f"{self.file}: "
+        super().__init__(where + message)
+
+
+# --------------------------------------------------------------- FMU interfaces
+
+@dataclass(frozen=True)
+class VariableInfo:
+    name: str
+    value_reference: int
+    type: str              # Real, Integer, Boolean, String, Enumeration
+    causality: str
+    variability: str
+    unit: str | None
+    start: object
+    depends_on_inputs: bool | None = None   # outputs: does it depend on any input
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """What the master needs from one modelDescription.xml."""
+
+    model_name: str
+    guid: str
+    model_identifier: str
+    variables: dict          # name -> VariableInfo
+    can_interpolate_inputs: bool
+    max_output_derivative_order: int
+
+    def names(self, causality=None) -> list:
+        return [n for n, v in self.variables.items() if causality is None or v.causality in causality]
+
+
+@lru_cache(maxsize=64)
+def _model_info_cached(path: str, mtime: float) -> ModelInfo:
+    from fmpy import read_model_description
+
+    md = read_model_description(path)
+    if md.coSimulation is None:
+        raise ValueError(f"{path} is not a co-simulation FMU")
+    cs = md.coSimulation
+    dep = {}
+    for u in md.outputs:
+        d = u.dependencies
+        # FMI 2.0: no 'dependencies' attribute = depends on all knowns (inputs)
+        dep[u.variable.name] = True if d is None else any(
+            x.causality == "input" for x in d)
+    variables = {}
+    for v in md.modelVariables:
+        unit = v.declaredType.unit if (v.unit is None and v.declaredType is not None) else v.unit
+        variables[v.name] = VariableInfo(
+            name=v.name, value_reference=v.valueReference, type=v.type, causality=v.causality,
+            variability=v.variability, unit=unit or None, start=v.start,
+            depends_on_inputs=dep.get(v.name) if v.causality == "output" else None)
+    return ModelInfo(md.modelName, md.guid, cs.modelIdentifier, variables,
+                     bool(cs.canInterpolateInputs), int(cs.maxOutputDerivativeOrder or 0))
+
+
+def model_info(path) -> ModelInfo:
+    """Interface of an FMU (cached on path and modification time)."""
+    p = os.path.abspath(path)
+    return _model_info_cached(p, os.path.getmtime(p))
+
+
+# --------------------------------------------------------------- scenario model
+
+@dataclass
+class Instance:
+    """One FMU instance: where it is, its parameters (name -> SI value), its interface."""
+
+    name: str
+    fmu: str                  # as written in the file
+    path: Path
+    model: ModelInfo
+    parameters: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``source`` output -> ``target`` input; optional ``derivative``: an output of
+    the source instance holding d(source)/dt, passed with fmi2SetRealInputDerivatives."""
+
+    source: str
+    target: str
+    derivative: str | None = None
+
+    @property
+    def src(self):
+        return split_name(self.source)
+
+    @property
+    def dst(self):
+        return split_name(self.target)
+
+    @property
+    def der(self):
+        return split_name(self.derivative) if self.derivative else None
+
+
+@dataclass
+class Case:
+    label: str
+    parameters: dict = field(default_factory=dict)   # raw values, keys "var" or "inst.var"
+    remove: tuple = ()
+
+
+@dataclass
+class Sweep:
+    parameter: str            # "var" (shared) or "inst.var"
+    values: list              # raw values as written (numbers or strings)
+    label: str = ""
+
+
+@dataclass
+class Scenario:
+    """A validated scenario. A *concrete* scenario (no cases, no sweep) is one run."""
+
+    name: str
+    file: Path
+    description: str
+    fmus: dict                # instance -> Instance (parameters resolved, SI)
+    connections: list
+    start: float
+    stop: float
+    segments: list            # [(until, step)], communication step per segment
+    algorithm: str
+    record: list              # "inst.var" names
+    plot: dict
+    metrics: dict
+    plant: str | None         # instance the V_F values refer to
+    shared: dict              # raw [parameters]
+    raw_fmu_parameters: dict  # instance -> raw parameters as written
+    cases: list = field(default_factory=list)
+    sweep: Sweep | None = None
+    label: str = ""           # of a variant
+    case_label: str = ""
+    sweep_value: float | None = None    # SI value of the swept parameter (variants)
+    sweep_text: str | None = None       # as written
+    V_F: float | None = None            # m/s, when the plant is known
+
+    # ----------------------------------------------------------------- runs
+    @property
+    def is_concrete(self) -> bool:
+        return not self.cases and self.sweep is None
+
+    def variants(self) -> list:
+        """Concrete runs: every case (or the base) x every sweep value."""
+        if self.is_concrete:
+            return [self]
+        cases = self.cases or [Case(label="")]
+        values = self.sweep.values if self.sweep else [None]
+        out = []
+        for case in cases:
+            for value in values:
+                out.append(_variant(self, case, value))
+        return out
+
+    def time_grid(self) -> np.ndarray:
+        """Communication points t_0 .. t_N (s): exact multiples of each segment's step."""
+        return time_grid(self.start, self.segments)
+
+    def as_dict(self) -> dict:
+        """JSON-able description (for the run summary)."""
+        return {
+            "name": self.name, "file": str(self.file), "label": self.label,
+            "case": self.case_label, "description": self.description,
+            "start": self.start, "stop": self.stop,
+            "segments": [[u, h] for u, h in self.segments], "algorithm": self.algorithm,
+            "V_F_m_s": self.V_F,
+            "sweep": None if self.sweep is None and self.sweep_value is None else {
+                "parameter": self.sweep.parameter if self.sweep else None,
+                "value": self.sweep_value, "text": self.sweep_text},
+            "fmus": {k: {"fmu": str(i.path), "parameters": i.parameters} for k, i in self.fmus.items()},
+            "connections": [{"from": c.source, "to": c.target, "derivative": c.derivative}
+                            for c in self.connections],
+            "record": list(self.record),
+        }
+
+
+def split_name(qualified: str):
+    """'plant.x[1]' -> ('plant', 'x[1]') (the instance name has no dot)."""
+    inst, dot, var = qualified.partition(".")
+    return inst, var
+
+
+def time_grid(start: float, segments) -> np.ndarray:
+    pts = [np.array([start])]
+    t0 = start
+    for until, h in segments:
+        n = int(round((until - t0) / h))
+        pts.append(t0 + h * np.arange(1, n + 1))
+        pts[-1][-1] = until
+        t0 = until
+    return np.concatenate(pts)
+
+
+# ------------------------------------------------------------------- loading
+
+def _closest(name: str, names) -> str:
+    near = difflib.get_close_matches(name, list(names), n=4, cutoff=0.5)
+    return f"; closest: {', '.join(near)}" if near else ""
+
+
+def _number(file, key, value, *, positive=False, allow_none=False):
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        try:
+            value = _units.to_si(value, "s")
+        except (_units.UnitError, TypeError) as e:
+            raise ScenarioError(file, key, f"expected a time in s (a number or e.g. '10 ms'): {e}") from None
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(file, key, f"must be finite, got {value}")
+    if positive and not value > 0:
+        raise ScenarioError(file, key, f"must be > 0, got {value}")
+    return value
+
+
+def resolve_fmu(file, key: str, spec: str, dist: Path | None, build: bool) -> Path:
+    """A model name in dist/ (built on demand) or a path (relative to the scenario file)."""
+    if not isinstance(spec, str) or not spec:
+        raise ScenarioError(file, key, f"expected a model name or a path to a .fmu, got {spec!r}")
+    if spec.endswith(".fmu") or "/" in spec or os.sep in spec:
+        p = Path(spec).expanduser()
+        if not p.is_absolute():
+            p = Path(file).resolve().parent / p
+        if not p.is_file():
+            raise ScenarioError(file, key, f"no FMU file {p}")
+        return p
+    folder = Path(dist) if dist else dist_dir()
+    if build:
+        try:
+            from . import build as _build
+            return Path(_build.ensure_built(spec, folder))
+        except KeyError as e:
+            known = e.args[0] if e.args else ""
+            raise ScenarioError(file, key, f"unknown FMU {spec!r} ({known})") from None
+        except ImportError:
+            pass    # builders not installed: fall back to what dist/ holds
+    p = folder / f"{spec}.fmu"
+    if not p.is_file():
+        have = sorted(x.stem for x in folder.glob("*.fmu")) if folder.is_dir() else []
+        raise ScenarioError(file, key, f"unknown FMU {spec!r}: no {p}"
+                            f"{_closest(spec, have) if have else ' (dist/ is empty: run wingflap build)'}")
+    return p
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ScenarioError(path, "", "no such scenario file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(path, "", f"bad TOML: {e}") from None
+
+
+def _segments(file, m: dict, start: float, stop_override):
+    """[(until, step)] from [master] step / steps and stop."""
+    stop = _number(file, "master.stop", m.get("stop"), allow_none=True)
+    if "steps" in m and "step" in m:
+        raise ScenarioError(file, "master.steps", "give either step or steps, not both")
+    if "steps" in m:
+        raw = m["steps"]
+        if not isinstance(raw, list) or not raw:
+            raise ScenarioError(file, "master.steps", "expected a list of [until, step] pairs")
+        segs = []
+        for i, seg in enumerate(raw):
+            k = f"master.steps[{i}]"
+            if not isinstance(seg, list) or len(seg) != 2:
+                raise ScenarioError(file, k, f"expected [until, step], got {seg!r}")
+            until = _number(file, k + "[0]", seg[0])
+            h = _number(file, k + "[1]", seg[1])
+            if not h > 0:
+                raise ScenarioError(file, k + "[1]", f"step must be > 0, got {h}")
+            segs.append((until, h))
+        if stop is None:
+            stop = segs[-1][0]
+    else:
+        h = _number(file, "master.step", m.get("step", 1e-3))
+        if not h > 0:
+            raise ScenarioError(file, "master.step", f"step must be > 0, got {h}")
+        if stop is None:
+            raise ScenarioError(file, "master.stop", "missing (the end time of the run, s)")
+        segs = [(stop, h)]
+    if stop_override is not None:
+        stop = float(stop_override)
+    if not stop > start:
+        raise ScenarioError(file, "master.stop", f"stop = {stop} s is not after start = {start} s")
+    # cut or check the segments against stop
+    out, t0 = [], start
+    for i, (until, h) in enumerate(segs):
+        k = f"master.steps[{i}]" if "steps" in m else "master.stop"
+        if until <= t0:
+            raise ScenarioError(file, k, f"segment end {until} s is not after {t0} s")
+        end = min(until, stop)
+        n = (end - t0) / h
+        if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
+            if end < until:   # cut by --stop: round the cut down onto the grid
+                end = t0 + max(1, math.floor(n + 1e-9)) * h
+            else:
+                raise ScenarioError(file, k, f"step {h} s does not divide the segment "
+                                    f"[{t0}, {end}] s ({n:.6g} steps)")
+        out.append((end, h))
+        t0 = end
+        if t0 >= stop:
+            break
+    if t0 < stop - 1e-12:
+        raise ScenarioError(file, "master.stop", f"stop = {stop} s is after the last segment end {t0} s")
+    return out, t0
+
+
+def load(path, dist: Path | None = None, build: bool = True, overrides: dict | None = None,
+         stop: float | None = None) -> Scenario:
+    """Read and validate a scenario file.
+
+    dist: folder of built FMUs for model names (default: dist/); build: build
+    missing/stale FMUs by name; overrides: {key: value} like ``--set`` (key
+    "var" for a shared parameter, "inst.var", or "master.KEY"); stop: override
+    of the stop time (s). Raises ScenarioError.
+    """
+    file = Path(path)
+    raw = _read_toml(file)
+    raw = _apply_overrides(file, raw, overrides or {})
+    unknown = set(raw) - TOP_KEYS
+    if unknown:
+        k = sorted(unknown)[0]
+        raise ScenarioError(file, k, f"unknown key{_closest(k, TOP_KEYS)}")
+    name = raw.get("name", file.stem)
+    if not isinstance(name, str) or not name or "/" in name:
+        raise ScenarioError(file, "name", f"expected a non-empty name without '/', got {name!r}")
+
+    m = raw.get("master", {})
+    for k in m:
+        if k not in ("start", "stop", "step", "steps", "algorithm", "plant"):
+            raise ScenarioError(file, f"master.{k}", "unknown key" +
+                                _closest(k, ("start", "stop", "step", "steps", "algorithm", "plant")))
+    start = _number(file, "master.start", m.get("start", 0.0))
+    segments, stop_t = _segments(file, m, start, stop)
+    algorithm = m.get("algorithm", "gauss-seidel")
+    if algorithm not in ALGORITHMS:
+        raise ScenarioError(file, "master.algorithm", f"{algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+
+    # FMU instances
+    fmu_tables = raw.get("fmu")
+    if not isinstance(fmu_tables, dict) or not fmu_tables:
+        raise ScenarioError(file, "fmu", "no FMU instances: add [fmu.NAME] tables with fmu = \"WingFlap\"")
+    fmus, raw_params = {}, {}
+    for inst, spec in fmu_tables.items():
+        key = f"fmu.{inst}"
+        if "." in inst or not inst:
+            raise ScenarioError(file, key, "an instance name must not contain '.'")
+        if not isinstance(spec, dict) or "fmu" not in spec:
+            raise ScenarioError(file, key, "missing fmu = \"<model name or path>\"")
+        extra = set(spec) - {"fmu", "parameters"}
+        if extra:
+            raise ScenarioError(file, f"{key}.{sorted(extra)[0]}", "unknown key (use fmu, parameters)")
+        p = resolve_fmu(file, key + ".fmu", spec["fmu"], dist, build)
+        try:
+            info = model_info(p)
+        except Exception as e:
+            raise ScenarioError(file, key + ".fmu", f"cannot read {p}: {e}") from None
+        fmus[inst] = Instance(inst, spec["fmu"], p, info)
+        params = spec.get("parameters", {})
+        if not isinstance(params, dict):
+            raise ScenarioError(file, key + ".parameters", "expected a table")
+        for var in params:
+            _settable(file, f"{key}.parameters.{var}", fmus[inst], var)
+        raw_params[inst] = dict(params)
+
+    plant = m.get("plant")
+    if plant is not None and plant not in fmus:
+        raise ScenarioError(file, "master.plant", f"no instance {plant!r}{_closest(plant, fmus)}")
+    if plant is None:
+        plants = [k for k, i in fmus.items() if i.model.model_name == PLANT_MODEL]
+        plant = plants[0] if len(plants) == 1 else None
+
+    shared = raw.get("parameters", {})
+    if not isinstance(shared, dict):
+        raise ScenarioError(file, "parameters", "expected a table")
+    for k in shared:
+        _targets(file, f"parameters.{k}", fmus, k)
+
+    connections = _connections(file, raw.get("connection", []), fmus)
+    record = _record(file, raw, fmus)
+    plot = _plot(file, raw.get("plot", {}), record, fmus)
+    metrics = _metrics(file, raw.get("metrics", {}), fmus, connections, plant)
+    cases = _cases(file, raw.get("case", []), fmus)
+    sweep = _sweep(file, raw.get("sweep"), fmus)
+
+    sc = Scenario(name=name, file=file, description=raw.get("description", ""), fmus=fmus,
+                  connections=connections, start=start, stop=stop_t, segments=segments,
+                  algorithm=algorithm, record=record, plot=plot, metrics=metrics, plant=plant,
+                  shared=dict(shared), raw_fmu_parameters=raw_params, cases=cases, sweep=sweep)
+    # Resolve the base now (and every variant): every value error shows at load time.
+    base = _variant(sc, Case(label=""), None)
+    sc.fmus, sc.V_F = base.fmus, base.V_F
+    if not sc.is_concrete:
+        sc.variants()
+    return sc
+
+
+# ------------------------------------------------------------ pieces of load
+
+def _apply_overrides(file, raw: dict, overrides: dict) -> dict:
+    raw = copy.deepcopy(raw)
+    for key, value in overrides.items():
+        if key.startswith("master."):
+            raw.setdefault("master", {})[key[len("master."):]] = value
+            if key == "master.step":
+                raw["master"].pop("steps", None)
+        elif "." in key:
+            inst, var = split_name(key)
+            fmu = raw.get("fmu", {})
+            if inst not in fmu:
+                raise ScenarioError(file, f"--set {key}", f"no instance {inst!r}{_closest(inst, fmu)}")
+            fmu[inst].setdefault("parameters", {})[var] = value
+        else:
+            raw.setdefault("parameters", {})[key] = value
+    return raw
+
+
+def _settable(file, key, inst: Instance, var: str) -> VariableInfo:
+    v = inst.model.variables.get(var)
+    if v is None:
+        raise ScenarioError(file, key, f"{inst.name} ({inst.model.model_name}) has no variable "
+                            f"{var!r}{_closest(var, inst.model.names(SETTABLE))}")
+    if v.causality not in SETTABLE:
+        raise ScenarioError(file, key, f"{inst.name}.{var} is an {v.causality}, it cannot be set "
+                            "(only parameters and input start values)")
+    if v.variability == "constant":
+        raise ScenarioError(file, key, f"{inst.name}.{var} is a constant")
+    return v
+
+
+def _targets(file, key, fmus: dict, name: str) -> list:
+    """Instances a key applies to: 'inst.var' -> that one; 'var' -> every instance having it."""
+    if "." in name:
+        inst, var = split_name(name)
+        if inst not in fmus:
+            raise ScenarioError(file, key, f"no instance {inst!r}{_closest(inst, fmus)}")
+        _settable(file, key, fmus[inst], var)
+        return [(inst, var)]
+    hits = [(i, name) for i, f in fmus.items()
+            if name in f.model.variables and f.model.variables[name].causality in SETTABLE]
+    if not hits:
+        every = {n for f in fmus.values() for n in f.model.names(SETTABLE)}
+        raise ScenarioError(file, key, f"no FMU instance has a parameter {name!r}{_closest(name, every)}")
+    return hits
+
+
+def _var(file, key, fmus, qualified: str) -> tuple:
+    if not isinstance(qualified, str) or "." not in qualified:
+        raise ScenarioError(file, key, f"expected \"instance.variable\", got {qualified!r}")
+    inst, var = split_name(qualified)
+    if inst not in fmus:
+        raise ScenarioError(file, key, f"no instance {inst!r}{_closest(inst, fmus)}")
+    info = fmus[inst].model.variables.get(var)
+    if info is None:
+        raise ScenarioError(file, key, f"{inst} ({fmus[inst].model.model_name}) has no variable "
+                            f"{var!r}{_closest(var, fmus[inst].model.variables)}")
+    return inst, info
+
+
+def _connections(file, raw, fmus) -> list:
+    if not isinstance(raw, list):
+        raise ScenarioError(file, "connection", "expected [[connection]] tables")
+    out, targets = [], {}
+    for i, c in enumerate(raw):
+        key = f"connection[{i}]"
+        if not isinstance(c, dict) or "from" not in c or "to" not in c:
+            raise ScenarioError(file, key, "needs from = \"inst.output\" and to = \"inst.input\"")
+        extra = set(c) - {"from", "to", "derivative"}
+        if extra:
+            raise ScenarioError(file, f"{key}.{sorted(extra)[0]}", "unknown key (use from, to, derivative)")
+        si, sv = _var(file, key + ".from", fmus, c["from"])
+        di, dv = _var(file, key + ".to", fmus, c["to"])
+        if sv.causality != "output":
+            raise ScenarioError(file, key + ".from", f"{c['from']} is an {sv.causality}, not an output: "
+                                "a connection goes from an output to an input")
+        if dv.causality != "input":
+            raise ScenarioError(file, key + ".to", f"{c['to']} is an {dv.causality}, not an input: "
+                                "a connection goes from an output to an input")
+        if si == di:
+            raise ScenarioError(file, key, f"connects {si} to itself")
+        if sv.type != "Real" or dv.type != "Real":
+            raise ScenarioError(file, key, f"only Real connections are supported "
+                                f"({c['from']} is {sv.type}, {c['to']} is {dv.type})")
+        if sv.unit and dv.unit and not _units.compatible(sv.unit, dv.unit):
+            raise ScenarioError(file, key, f"units differ: {c['from']} is in {sv.unit}, "
+                                f"{c['to']} in {dv.unit}")
+        if c["to"] in targets:
+            raise ScenarioError(file, key + ".to", f"{c['to']} is already driven by {targets[c['to']]}")
+        targets[c["to"]] = c["from"]
+        der = c.get("derivative")
+        if der is not None:
+            ri, rv = _var(file, key + ".derivative", fmus, der)
+            if ri != si:
+                raise ScenarioError(file, key + ".derivative", f"{der} must be an output of {si}, the source")
+            if rv.causality != "output" or rv.type != "Real":
+                raise ScenarioError(file, key + ".derivative", f"{der} is not a Real output")
+            if not fmus[di].model.can_interpolate_inputs:
+                raise ScenarioError(file, key + ".derivative", f"{di} ({fmus[di].model.model_name}) "
+                                    "does not accept input derivatives (canInterpolateInputs=false)")
+        out.append(Connection(c["from"], c["to"], der))
+    return out
+
+
+def _record(file, raw, fmus) -> list:
+    rec = raw.get("record")
+    if rec is None:
+        rec = raw.get("output", {}).get("record") if isinstance(raw.get("output"), dict) else None
+    if rec is None:   # default: every Real output of every instance
+        return [f"{i}.{n}" for i, f in fmus.items() for n, v in f.model.variables.items()
+                if v.causality == "output" and v.type == "Real"]
+    if not isinstance(rec, list) or not rec:
+        raise ScenarioError(file, "record", "expected a non-empty list of \"inst.var\" names")
+    for j, q in enumerate(rec):
+        inst, info = _var(file, f"record[{j}]", fmus, q)
+        if info.type != "Real":
+            raise ScenarioError(file, f"record[{j}]", f"{q} is {info.type}; only Real variables are recorded")
+    if len(set(rec)) != len(rec):
+        raise ScenarioError(file, "record", "a variable is listed twice")
+    return list(rec)
+
+
+def _plot(file, raw, record, fmus) -> dict:
+    if not isinstance(raw, dict):
+        raise ScenarioError(file, "plot", "expected a table")
+    extra = set(raw) - {"variables", "units", "title", "labels"}
+    if extra:
+        raise ScenarioError(file, f"plot.{sorted(extra)[0]}", "unknown key (variables, units, title, labels)")
+    variables = raw.get("variables", record[:4])
+    for j, q in enumerate(variables):
+        if q not in record:
+            raise ScenarioError(file, f"plot.variables[{j}]", f"{q!r} is not recorded{_closest(q, record)}")
+    plot_units = raw.get("units", {})
+    for q, u in plot_units.items():
+        if q not in variables:
+            raise ScenarioError(file, f"plot.units.{q}", "not a plotted variable")
+        inst, var = split_name(q)
+        si = fmus[inst].model.variables[var].unit
+        try:
+            _units.UREG.Quantity(1.0, _units.pint_unit(si)).to(_units.UREG.Unit(u))
+        except Exception as e:
+            raise ScenarioError(file, f"plot.units.{q}", f"cannot show {si or '1'} in {u!r}: {e}") from None
+    return {"variables": list(variables), "units": dict(plot_units),
+            "title": raw.get("title", ""), "labels": dict(raw.get("labels", {}))}
+
+
+def _metrics(file, raw, fmus, connections, plant) -> dict:
+    if not isinstance(raw, dict):
+        raise ScenarioError(file, "metrics", "expected a table")
+    extra = set(raw) - {"decay_fraction", "control"}
+    if extra:
+        raise ScenarioError(file, f"metrics.{sorted(extra)[0]}", "unknown key (decay_fraction, control)")
+    frac = raw.get("decay_fraction", 0.1)
+    if isinstance(frac, bool) or not isinstance(frac, (int, float)) or not 0 < frac < 1:
+        raise ScenarioError(file, "metrics.decay_fraction", f"must lie in (0, 1), got {frac!r}")
+    control = raw.get("control")
+    if control is None and plant is not None:
+        # default: the plant's control input, if something drives it
+        q = f"{plant}.u"
+        control = q if any(c.target == q for c in connections) else None
+    if control is not None:
+        _var(file, "metrics.control", fmus, control)
+    return {"decay_fraction": float(frac), "control": control}
+
+
+def _cases(file, raw, fmus) -> list:
+    if not isinstance(raw, list):
+        raise ScenarioError(file, "case", "expected [[case]] tables")
+    out, labels = [], set()
+    for i, c in enumerate(raw):
+        key = f"case[{i}]"
+        if not isinstance(c, dict) or not isinstance(c.get("label"), str) or not c["label"]:
+            raise ScenarioError(file, key + ".label", "each case needs a label = \"...\"")
+        if c["label"] in labels:
+            raise ScenarioError(file, key + ".label", f"label {c['label']!r} used twice")
+        labels.add(c["label"])
+        extra = set(c) - {"label", "parameters", "remove"}
+        if extra:
+            raise ScenarioError(file, f"{key}.{sorted(extra)[0]}", "unknown key (label, parameters, remove)")
+        remove = c.get("remove", [])
+        for j, r in enumerate(remove):
+            if r not in fmus:
+                raise ScenarioError(file, f"{key}.remove[{j}]", f"no instance {r!r}{_closest(r, fmus)}")
+        params = c.get("parameters", {})
+        for k in params:
+            _targets(file, f"{key}.parameters.{k}", {n: f for n, f in fmus.items() if n not in remove}, k)
+        out.append(Case(c["label"], dict(params), tuple(remove)))
+    return out
+
+
+def _sweep(file, raw, fmus) -> Sweep | None:
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or "parameter" not in raw:
+        raise ScenarioError(file, "sweep", "needs parameter = \"NAME\" and values = [...] or from/to/num")
+    extra = set(raw) - {"parameter", "values", "from", "to", "num", "label"}
+    if extra:
+        raise ScenarioError(file, f"sweep.{sorted(extra)[0]}", "unknown key (parameter, values, from, to, num, label)")
+    name = raw["parameter"]
+    _targets(file, "sweep.parameter", fmus, name)
+    if "values" in raw:
+        values = raw["values"]
+        if not isinstance(values, list) or not values:
+            raise ScenarioError(file, "sweep.values", "expected a non-empty list")
+    else:
+        if not all(k in raw for k in ("from", "to", "num")):
+            raise ScenarioError(file, "sweep", "give values = [...] or from, to and num")
+        num = raw["num"]
+        if isinstance(num, bool) or not isinstance(num, int) or num < 2:
+            raise ScenarioError(file, "sweep.num", f"must be an integer >= 2, got {num!r}")
+        lo, hi = raw["from"], raw["to"]
+        values = _linspace(file, lo, hi, num)
+    return Sweep(name, list(values), raw.get("label", name))
+
+
+def _linspace(file, lo, hi, num):
+    """Evenly spaced raw values; 'k V_F' endpoints stay relative to V_F."""
+    rel = _units.is_flutter_relative
+    if rel(lo) != rel(hi):
+        raise ScenarioError(file, "sweep", "from and to must both be relative to V_F or both not")
+    if rel(lo):
+        k0, k1 = (_units.to_si(x, None, V_F=1.0) for x in (lo, hi))
+        return [f"{k:.12g} V_F" for k in np.linspace(k0, k1, num)]
+    if isinstance(lo, str) or isinstance(hi, str):
+        try:
+            q0, q1 = _units.UREG.Quantity(lo), _units.UREG.Quantity(hi)
+            q1 = q1.to(q0.units)
+        except Exception as e:
+            raise ScenarioError(file, "sweep", f"cannot read from/to: {e}") from None
+        return [f"{x!r} {q0.units:~}" for x in np.linspace(q0.magnitude, q1.magnitude, num)]
+    return [float(x) for x in np.linspace(float(lo), float(hi), num)]
+
+
+# ----------------------------------------------------------------- variants
+
+@lru_cache(maxsize=256)
+def _flutter_cached(items: tuple) -> float:
+    from .flutter import flutter_speed
+    return float(flutter_speed(dict(items)))
+
+
+def flutter_speed_for(params: dict) -> float:
+    """V_F (m/s, bending-torsion, wingflap.flutter) for plant parameters (cached)."""
+    from . import model
+    p = model.parameters({k: v for k, v in params.items() if k in model.PARAMETER_NAMES})
+    return _flutter_cached(tuple(sorted(p.items())))
+
+
+def _variant(sc: Scenario, case: Case, sweep_raw) -> Scenario:
+    """Resolve every value of one run (SI), in order of precedence:
+    shared [parameters] < [fmu.X.parameters] < case parameters < sweep value."""
+    file = sc.file
+    fmus = {k: v for k, v in sc.fmus.items() if k not in case.remove}
+    layers = [("parameters", sc.shared)]
+    layers += [(f"fmu.{inst}.parameters", {f"{inst}.{k}": v for k, v in p.items()})
+               for inst, p in sc.raw_fmu_parameters.items() if inst in fmus]
+    layers.append((f"case[{case.label}].parameters", case.parameters))
+    if sweep_raw is not None:
+        layers.append(("sweep.values", {sc.sweep.parameter: sweep_raw}))
+    assigned = {}   # (inst, var) -> (key, raw)
+    for prefix, table in layers:
+        for name, value in table.items():
+            for target in _targets(file, f"{prefix}.{name}", fmus, name):
+                assigned[target] = (f"{prefix}.{name}", value)
+
+    def convert(key, inst, var, value, V_F):
+        info = fmus[inst].model.variables[var]
+        try:
+            v = _units.to_si(value, info.unit, V_F=V_F)
+        except _units.UnitError as e:
+            raise ScenarioError(file, key, str(e)) from None
+        if info.type in ("Integer", "Enumeration"):
+            if isinstance(v, bool) or float(v) != int(v):
+                raise ScenarioError(file, key, f"{inst}.{var} is an {info.type}, got {value!r}")
+            return int(v)
+        if info.type == "Boolean":
+            if not isinstance(v, bool):
+                raise ScenarioError(file, key, f"{inst}.{var} is a Boolean, got {value!r}")
+            return v
+        if info.type == "String":
+            return str(value)
+        if isinstance(v, bool):
+            raise ScenarioError(file, key, f"{inst}.{var} is Real, got {value!r}")
+        v = float(v)
+        if not math.isfinite(v):
+            raise ScenarioError(file, key, f"{inst}.{var} = {v} is not finite")
+        return v
+
+    resolved = {inst: {} for inst in fmus}
+    relative = []
+    for (inst, var), (key, value) in assigned.items():
+        if _units.is_flutter_relative(value):
+            relative.append((inst, var, key, value))
+        else:
+            resolved[inst][var] = convert(key, inst, var, value, None)
+    V_F = None
+    plant = sc.plant if sc.plant in fmus else None
+    if plant is not None:
+        try:
+            V_F = flutter_speed_for(resolved[plant])
+        except Exception as e:   # non-physical plant parameters, no flutter in range
+            if relative:
+                raise ScenarioError(file, relative[0][2], f"cannot compute V_F: {e}") from None
+    for inst, var, key, value in relative:
+        if plant is None:
+            raise ScenarioError(file, key, f"{value!r} needs V_F but there is no single {PLANT_MODEL} "
+                                "instance (set [master] plant = \"NAME\")")
+        resolved[inst][var] = convert(key, inst, var, value, V_F)
+
+    new_fmus = {k: replace(f, parameters=resolved[k]) for k, f in fmus.items()}
+    conns = [c for c in sc.connections if c.src[0] in new_fmus and c.dst[0] in new_fmus]
+    record = [q for q in sc.record if split_name(q)[0] in new_fmus]
+    control = sc.metrics.get("control")
+    metrics = dict(sc.metrics, control=control if control in record or
+                   (control and split_name(control)[0] in new_fmus) else None)
+    if metrics["control"] and split_name(metrics["control"])[0] in new_fmus and metrics["control"] not in record:
+        record.append(metrics["control"])
+    sweep_si = None
+    if sweep_raw is not None:
+        inst, var = _targets(file, "sweep.parameter", fmus, sc.sweep.parameter)[0]
+        sweep_si = resolved[inst][var]
+    parts = [p for p in (case.label, _sweep_label(sc, sweep_raw, sweep_si)) if p]
+    label = ", ".join(parts)
+    return replace(sc, fmus=new_fmus, connections=conns, record=record, metrics=metrics,
+                   cases=[], sweep=None, label=label, case_label=case.label,
+                   sweep_value=sweep_si,
+                   sweep_text=None if sweep_raw is None else str(sweep_raw), V_F=V_F)
+
+
+def _sweep_label(sc, raw, si):
+    if raw is None:
+        return ""
+    return f"{sc.sweep.label} = {raw}" if isinstance(raw, str) else f"{sc.sweep.label} = {si:g}"
