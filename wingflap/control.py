@@ -52,7 +52,7 @@ def velocity_feedback(h_dot, alpha_dot, g_h: float, g_alpha: float):
     velocity. Sign: with this sign, positive gains (each alone and combined) move
     the bending-torsion flutter pair to the left near V_F (see docs/controllers.md).
     """
-    return -(g_h * h_dot + g_alpha * alpha_dot)
+    return -(g_h * h_dot + g_alpha * alpha_dot) + 0.0   # + 0.0: no -0.0
 
 
 def velocity_feedback_gain(g_h: float, g_alpha: float) -> np.ndarray:

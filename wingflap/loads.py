@@ -4,7 +4,8 @@ Pulse loads f_b(t) (N/m per unit span, positive down like h) enter the plant's
 input ``f_b``; gusts w_G(t) (m/s, positive up) enter ``w_G``. The Disturbance FMU
 (controllers/disturbance.py) evaluates exactly these functions.
 
-Value convention at a jump (tested): every load is RIGHT-continuous, H(0) = 1.
+Value convention at a jump (tested): every load is RIGHT-continuous, H(0) = 1
+(times within TIME_TOL = 1 ns of a jump count as the jump).
 The value at a communication point t is the one that holds just after t, i.e.
 the value for the step that starts there; with first-order hold a master then
 reproduces a piecewise-linear load exactly when its jumps fall on communication
@@ -39,15 +40,21 @@ KINDS = {KIND_NONE: "none", KIND_PULSE: "pulse (blast r=1, N-wave 1<r<=2)",
          KIND_GRADED_GUST: "graded (1-cos) gust"}
 
 
+# Time resolution of the jumps (s): a time within TIME_TOL of a breakpoint counts as
+# the breakpoint itself, so that t_0 + k h computed in floating point (e.g. 0.1 + 0.1
+# + ... + 0.1) still sees the jump at the communication point it belongs to.
+TIME_TOL = 1e-9
+
+
 def heaviside(tau):
-    """H(tau) with H(0) = 1 (right-continuous)."""
-    return (np.asarray(tau, dtype=float) >= 0).astype(float)
+    """H(tau) with H(0) = 1 (right-continuous; tau >= -TIME_TOL counts as >= 0)."""
+    return (np.asarray(tau, dtype=float) >= -TIME_TOL).astype(float)
 
 
 def _window(tau, length):
-    """1 on [0, length), 0 elsewhere (right-continuous at both ends)."""
+    """1 on [0, length), 0 elsewhere (right-continuous at both ends, TIME_TOL)."""
     tau = np.asarray(tau, dtype=float)
-    return ((tau >= 0) & (tau < length)).astype(float)
+    return ((tau >= -TIME_TOL) & (tau < length - TIME_TOL)).astype(float)
 
 
 def check_pulse(P_m: float, t_p: float, r: float) -> None:
@@ -67,14 +74,14 @@ def pulse(t, P_m: float, t_p: float, r: float, t_0: float = 0.0):
     at tau = 0 from 0 to P_m. Right-continuous."""
     check_pulse(P_m, t_p, r)
     tau = np.asarray(t, dtype=float) - t_0
-    return P_m * (1.0 - tau / t_p) * _window(tau, r * t_p)
+    return P_m * (1.0 - tau / t_p) * _window(tau, r * t_p) + 0.0   # + 0.0: no -0.0
 
 
 def pulse_rate(t, P_m: float, t_p: float, r: float, t_0: float = 0.0):
     """Right derivative of ``pulse`` (N/(m s)): -P_m/t_p on [0, r t_p), else 0."""
     check_pulse(P_m, t_p, r)
     tau = np.asarray(t, dtype=float) - t_0
-    return -(P_m / t_p) * _window(tau, r * t_p)
+    return -(P_m / t_p) * _window(tau, r * t_p) + 0.0
 
 
 def step_pulse(t, P_m: float, t_0: float = 0.0):
@@ -112,14 +119,14 @@ def graded_gust(t, w_0: float, t_g: float, t_0: float = 0.0):
     """1-cos gust (m/s): (w_0/2)(1 - cos(2 pi tau/t_g)) on [0, t_g], else 0 (continuous)."""
     _check_graded(w_0, t_g)
     tau = np.asarray(t, dtype=float) - t_0
-    return 0.5 * w_0 * (1.0 - np.cos(2 * np.pi * tau / t_g)) * _window(tau, t_g)
+    return 0.5 * w_0 * (1.0 - np.cos(2 * np.pi * tau / t_g)) * _window(tau, t_g) + 0.0
 
 
 def graded_gust_rate(t, w_0: float, t_g: float, t_0: float = 0.0):
     """d/dt of ``graded_gust`` (m/s^2): (pi w_0/t_g) sin(2 pi tau/t_g) on [0, t_g)."""
     _check_graded(w_0, t_g)
     tau = np.asarray(t, dtype=float) - t_0
-    return (np.pi * w_0 / t_g) * np.sin(2 * np.pi * tau / t_g) * _window(tau, t_g)
+    return (np.pi * w_0 / t_g) * np.sin(2 * np.pi * tau / t_g) * _window(tau, t_g) + 0.0
 
 
 def load(kind: int, t, P_m: float = 0.0, t_p: float = 1.0, r: float = 1.0,

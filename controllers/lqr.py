@@ -1,0 +1,87 @@
+"""LQR FMU: infinite-horizon full-state regulator on the paper's 10-state vector.
+
+At fmi2ExitInitializationMode it solves the CARE for the plant parameters it is
+given (every plant parameter, same names, units and defaults as WingFlap.fmu) on
+the 8 aeroelastic states and applies u = -K10 x10 (wingflap.control.lqr_design),
+clipped to +-u_max when u_max > 0 and finite.
+"""
+import math
+
+from fmu_common import WingflapSlave
+
+from wingflap import control, model
+from wingflap import variables as decl
+
+PAPER_INPUTS = [f"x[{k}]" for k in range(1, 11)]
+
+
+def register_plant_parameters(slave):
+    """Every plant parameter, as declared for the plant FMU (SI start values)."""
+    for v in decl.by_causality("parameter"):
+        if v.type == "Integer":
+            slave.integer_parameter(v.name, v.start, v.description)
+        else:
+            slave.parameter(v.name, v.start, f"plant parameter: {v.description}")
+
+
+def register_weights(slave):
+    slave.parameter("q_disp", 1.0, "LQR weight on the paper's displacements x[4..6] = (h/b, alpha, beta)")
+    slave.parameter("q_vel", 0.0, "LQR weight on the paper's rates x[1..3] = (h_dot/b, alpha_dot, beta_dot) (s^2)")
+    slave.parameter("q_lag", 0.0, "LQR weight on the paper's lag states x[7..10]")
+    slave.parameter("r_u", 1e-6, "LQR weight on u^2 (1/(N.m/m)^2, relative to the state weights)")
+
+
+def plant_parameters(slave) -> dict:
+    return {v.name: slave.values[v.name] for v in decl.by_causality("parameter")}
+
+
+class DesignCache:
+    """Redesign only when a parameter changed (the design takes ~1 ms)."""
+
+    def __init__(self, designer):
+        self.designer = designer
+        self.key = None
+        self.design = None
+
+    def get(self, params: dict, weights: dict):
+        key = tuple(sorted(params.items())) + tuple(sorted(weights.items()))
+        if key != self.key:
+            self.design = self.designer(params, **weights)
+            self.key = key
+        return self.design
+
+
+class LQR(WingflapSlave):
+    description = ("Infinite-horizon LQR u = -K x on the paper's state vector x[1]..x[10]; "
+                   "K from the CARE of wingflap.model at the given plant parameters")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        register_plant_parameters(self)
+        register_weights(self)
+        self.parameter("u_max", 0.0, "hinge moment limit (N.m/m); 0 or inf: unbounded")
+        for name in PAPER_INPUTS:
+            self.input(name, f"paper state {name} from the plant (Eq. 5)")
+        self.output("u", self.command, "flap hinge moment command (N.m/m, trailing edge down)")
+        self.cache = DesignCache(control.lqr_design)
+
+    def design(self):
+        params = plant_parameters(self)
+        weights = {k: self.values[k] for k in ("q_disp", "q_vel", "q_lag", "r_u")}
+        try:
+            return self.cache.get(params, weights)
+        except (ValueError, model.ParameterError) as e:
+            self.fail(f"LQR design failed: {e}")
+
+    def exit_initialization_mode(self):
+        self.guarded(self._check)()
+
+    def _check(self):
+        if not (self.values["u_max"] >= 0):
+            self.fail(f"u_max = {self.values['u_max']} must be >= 0 (0 or inf: unbounded)")
+        self.design()
+
+    def command(self) -> float:
+        self.require_finite(*PAPER_INPUTS)
+        x10 = [self.values[n] for n in PAPER_INPUTS]
+        return control.lqr_command(self.design(), x10, self.values["u_max"])
