@@ -437,10 +437,13 @@ def load(path, dist: Path | None = None, build: bool = True, overrides: dict | N
                   algorithm=algorithm, record=record, plot=plot, metrics=metrics, plant=plant,
                   shared=dict(shared), raw_fmu_parameters=raw_params, cases=cases, sweep=sweep)
     # Resolve the base now (and every variant): every value error shows at load time.
-    base = _variant(sc, Case(label=""), None)
-    sc.fmus, sc.V_F = base.fmus, base.V_F
-    if not sc.is_concrete:
-        sc.variants()
+    if sc.is_concrete:
+        base = _variant(sc, Case(label=""), None)
+    else:   # resolve every variant now; the base takes the first one's values
+        base = sc.variants()[0]
+    sc.V_F = base.V_F
+    sc.fmus = {k: replace(f, parameters=base.fmus[k].parameters if k in base.fmus else {})
+               for k, f in sc.fmus.items()}
     return sc
 
 
@@ -533,9 +536,6 @@ def _connections(file, raw, fmus) -> list:
         if sv.unit and dv.unit and not _units.compatible(sv.unit, dv.unit):
             raise ScenarioError(file, key, f"units differ: {c['from']} is in {sv.unit}, "
                                 f"{c['to']} in {dv.unit}")
-        if c["to"] in targets:
-            raise ScenarioError(file, key + ".to", f"{c['to']} is already driven by {targets[c['to']]}")
-        targets[c["to"]] = c["from"]
         der = c.get("derivative")
         if der is not None:
             ri, rv = _var(file, key + ".derivative", fmus, der)
@@ -580,8 +580,8 @@ def _plot(file, raw, record, fmus) -> dict:
             raise ScenarioError(file, f"plot.variables[{j}]", f"{q!r} is not recorded{_closest(q, record)}")
     plot_units = raw.get("units", {})
     for q, u in plot_units.items():
-        if q not in variables:
-            raise ScenarioError(file, f"plot.units.{q}", "not a plotted variable")
+        if q not in record:
+            raise ScenarioError(file, f"plot.units.{q}", f"{q!r} is not recorded{_closest(q, record)}")
         inst, var = split_name(q)
         si = fmus[inst].model.variables[var].unit
         try:
@@ -757,6 +757,13 @@ def _variant(sc: Scenario, case: Case, sweep_raw) -> Scenario:
 
     new_fmus = {k: replace(f, parameters=resolved[k]) for k, f in fmus.items()}
     conns = [c for c in sc.connections if c.src[0] in new_fmus and c.dst[0] in new_fmus]
+    driven = {}
+    for c in conns:   # an input has one source (per run: cases may remove the other sources)
+        if c.target in driven:
+            where = f"case[{case.label}]" if case.label else "connection"
+            raise ScenarioError(file, where, f"{c.target} is driven by both {driven[c.target]} and "
+                                f"{c.source}{' (remove one instance in each [[case]])' if not case.label else ''}")
+        driven[c.target] = c.source
     record = [q for q in sc.record if split_name(q)[0] in new_fmus]
     control = sc.metrics.get("control")
     metrics = dict(sc.metrics, control=control if control in record or
