@@ -247,7 +247,12 @@ def check_host(fmu: Path, workdir: Path) -> Result:
     if p.returncode == 0 and lines and lines[-1].startswith("PASS"):
         recipe = " (pythonfmu preload recipe)" if is_pythonfmu(md) else ""
         return Result("host", "pass", f"C host{recipe}: {len(lines) - 1} checks passed")
-    if p.returncode < 0:
+    if p.returncode < 0 and lines and lines[-1].startswith("PASS"):
+        # Every FMI call passed; the crash is in library teardown at exit
+        # (seen with pythonfmu: Py_FinalizeEx runs from a static destructor).
+        why = (f"every FMI check passed ({len(lines) - 1}), then the C host died at process exit "
+               f"with signal {-p.returncode} (in library teardown, after fmi2FreeInstance)")
+    elif p.returncode < 0:
         why = f"the C host died with signal {-p.returncode}"
     else:
         why = f"the C host exit status {p.returncode}"
