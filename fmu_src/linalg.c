@@ -99,17 +99,53 @@ static const double THETA[] = {1.495585217958292e-2, 2.539398330063230e-1,
                                9.504178996162932e-1, 2.097847961257068e0};
 static const double THETA13 = 5.371920351148152e0;
 
+/* Diagonal similarity d^-1 A d with powers of two (exact in floating point)
+ * that equalises row and column norms (Parlett & Reinsch 1969, as in LAPACK
+ * dgebal without permutations).  The plant mixes metres, radians and their
+ * rates: without it the 1-norm, and with it the number of squarings in
+ * expm, is set by unit choice rather than by the dynamics. */
+static void balance(int n, double *a, double *d)
+{
+    int converged = 0;
+    for (int i = 0; i < n; i++) d[i] = 1.0;
+    for (int sweep = 0; !converged && sweep < 100; sweep++) {
+        converged = 1;
+        for (int i = 0; i < n; i++) {
+            double c = 0.0, r = 0.0, f = 1.0, g, s;
+            for (int j = 0; j < n; j++) {
+                if (j == i) continue;
+                c += fabs(a[j * n + i]);
+                r += fabs(a[i * n + j]);
+            }
+            if (c == 0.0 || r == 0.0) continue;
+            s = c + r;
+            g = r / 2.0;
+            while (c < g && f < 1e150) { f *= 2.0; c *= 4.0; }
+            g = r * 2.0;
+            while (c >= g && f > 1e-150) { f /= 2.0; c /= 4.0; }
+            if ((c + r) / f < 0.95 * s) {
+                converged = 0;
+                d[i] *= f;
+                for (int j = 0; j < n; j++) a[i * n + j] /= f;   /* row i */
+                for (int j = 0; j < n; j++) a[j * n + i] *= f;   /* column i */
+            }
+        }
+    }
+}
+
 int linalg_expm(int n, const double *a_in, double *e)
 {
     enum { NN = LINALG_NMAX * LINALG_NMAX };
     double a[NN], a2[NN], a4[NN], a6[NN], u[NN], v[NN], t1[NN], t2[NN];
     int piv[LINALG_NMAX];
+    double d[LINALG_NMAX];
     const int nn = n * n;
     if (n < 1 || n > LINALG_NMAX) return -1;
     for (int i = 0; i < nn; i++) {
         if (!isfinite(a_in[i])) return -1;
         a[i] = a_in[i];
     }
+    balance(n, a, d);
     double nrm = norm1(n, a);
     int s = 0;
     const double *coef = PADE13;
@@ -174,5 +210,8 @@ int linalg_expm(int n, const double *a_in, double *e)
         linalg_matmul(n, n, n, e, e, t1);
         memcpy(e, t1, sizeof(double) * nn);
     }
+    /* undo the balancing: exp(A) = D exp(D^-1 A D) D^-1 */
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) e[i * n + j] *= d[i] / d[j];
     return 0;
 }

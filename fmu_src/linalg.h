@@ -20,7 +20,8 @@ void linalg_matmul(int n, int k, int m, const double *a, const double *b, double
 
 /* Matrix exponential e = expm(a) by scaling and squaring with Pade
  * approximants of degree 3, 5, 7, 9 or 13 (Higham 2005, SIAM J. Matrix Anal.
- * Appl. 26(4) 1179-1193, Algorithm 2.3).  Returns 0, -1 if n is too large
+ * Appl. 26(4) 1179-1193, Algorithm 2.3), after a power-of-two balancing of
+ * a.  Returns 0, -1 if n is too large
  * or a is not finite, -2 if the Pade denominator is singular. */
 int linalg_expm(int n, const double *a, double *e);
 
