@@ -708,8 +708,9 @@ def _variant(sc: Scenario, case: Case, sweep_raw) -> Scenario:
     assigned = {}   # (inst, var) -> (key, raw)
     for prefix, table in layers:
         for name, value in table.items():
-            for target in _targets(file, f"{prefix}.{name}", fmus, name):
-                assigned[target] = (f"{prefix}.{name}", value)
+            key = f"{prefix}.{split_name(name)[1] if prefix.startswith('fmu.') else name}"
+            for target in _targets(file, key, fmus, name):
+                assigned[target] = (key, value)
 
     def convert(key, inst, var, value, V_F):
         info = fmus[inst].model.variables[var]

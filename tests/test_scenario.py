@@ -1,0 +1,223 @@
+"""Scenario files: units, values relative to V_F, variants, and every error path.
+
+Each broken file must fail at load time (before any FMU runs) with a
+ScenarioError that names the file, the key and what is wrong.
+"""
+from __future__ import annotations
+
+import math
+import textwrap
+
+import pytest
+
+from wingflap import scenario as S
+from wingflap import units as U
+from wingflap.flutter import flutter_speed
+from wingflap.variables import us_units
+
+FT = us_units()["ft"]
+LBF = us_units()["lbf"]
+
+GOOD = """
+name = "good"
+record = ["plant.h", "plant.alpha", "plant.u"]
+[master]
+stop = 0.1
+step = 0.001
+[parameters]
+V = "0.9 V_F"
+zeta_beta = 0.02
+[fmu.plant]
+fmu = "WingFlap"
+[fmu.ctrl]
+fmu = "VelocityFeedback"
+parameters = { g_h = 1.0, g_alpha = "2 N*m*s/m/rad" }
+[fmu.load]
+fmu = "Disturbance"
+parameters = { kind = 1, P_m = "1 lbf/ft", t_p = "10 s", r = 1.0 }
+[[connection]]
+from = "plant.h_dot"
+to = "ctrl.h_dot"
+[[connection]]
+from = "plant.alpha_dot"
+to = "ctrl.alpha_dot"
+[[connection]]
+from = "ctrl.u"
+to = "plant.u"
+[[connection]]
+from = "load.f_b"
+to = "plant.f_b"
+derivative = "load.f_b_dot"
+"""
+
+
+def write(tmp_path, text, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+# ------------------------------------------------------------------ units
+
+def test_units_convert_exactly_to_si():
+    assert U.to_si("457 ft/s", "m/s") == pytest.approx(457 * FT, rel=1e-15)
+    assert U.to_si("1 lbf/ft", "N/m") == pytest.approx(LBF / FT, rel=1e-15)
+    assert U.to_si("940.905 lbf/ft**2", "N/m2") == pytest.approx(940.905 * LBF / FT**2, rel=1e-15)
+    assert U.to_si("3 deg", "rad") == pytest.approx(math.radians(3), rel=1e-15)
+    assert U.to_si(2.5, "m") == 2.5            # plain numbers are SI already
+    assert U.to_si("1.02 V_F", "m/s", V_F=100.0) == pytest.approx(102.0)
+    assert U.to_si("V_F", "m/s", V_F=100.0) == 100.0
+
+
+def test_fmi_unit_names_become_pint():
+    assert U.fmi_to_pint("N.m/m/rad") == "N*m/m/rad"
+    assert U.fmi_to_pint("kg/m3") == "kg/m**3"
+    assert U.compatible("N.m/m", "N.m/m") and not U.compatible("m", "N.m/m")
+    assert not U.compatible("m", "ft")        # same dimension, but the master never rescales
+
+
+@pytest.mark.parametrize("value, unit, fragment", [
+    ("3 m", "m/s", "dimension"),
+    ("3 flurb", "m/s", "cannot read"),
+    ("1.02 V_F", "m", "is a speed"),
+])
+def test_unit_errors(value, unit, fragment):
+    with pytest.raises(U.UnitError, match=fragment):
+        U.to_si(value, unit, V_F=1.0)
+
+
+# ------------------------------------------------------------- good files
+
+def test_good_file_resolves_values(tmp_path, dist):
+    sc = S.load(write(tmp_path, GOOD), dist=dist)
+    V_F = flutter_speed({"zeta_beta": 0.02})
+    assert sc.V_F == pytest.approx(V_F, rel=1e-12)
+    # shared parameters reach every FMU with that name: plant and Disturbance
+    assert sc.fmus["plant"].parameters["V"] == pytest.approx(0.9 * V_F)
+    assert sc.fmus["load"].parameters["V"] == pytest.approx(0.9 * V_F)
+    assert "V" not in sc.fmus["ctrl"].parameters
+    assert sc.fmus["load"].parameters["P_m"] == pytest.approx(LBF / FT)
+    assert sc.fmus["ctrl"].parameters["g_alpha"] == 2.0
+    assert isinstance(sc.fmus["load"].parameters["kind"], int)
+    assert sc.segments == [(0.1, 0.001)] and len(sc.time_grid()) == 101
+    assert sc.metrics["control"] == "plant.u"       # the driven plant input, by default
+
+
+def test_step_schedule_and_stop_override(tmp_path, dist):
+    text = GOOD.replace("stop = 0.1\nstep = 0.001", "steps = [[0.05, 0.001], [0.25, 0.01]]")
+    sc = S.load(write(tmp_path, text), dist=dist)
+    t = sc.time_grid()
+    assert sc.stop == 0.25 and len(t) == 51 + 20
+    assert t[50] == 0.05 and t[-1] == 0.25
+    short = S.load(write(tmp_path, text), dist=dist, stop=0.1)
+    assert short.segments == [(0.05, 0.001), (0.1, 0.01)] and short.time_grid()[-1] == pytest.approx(0.1)
+
+
+def test_cases_times_sweep(tmp_path, dist):
+    text = GOOD + """
+[[case]]
+label = "open"
+remove = ["ctrl"]
+[[case]]
+label = "closed"
+parameters = { "ctrl.g_h" = 7.0 }
+[sweep]
+parameter = "V"
+from = "0.8 V_F"
+to = "0.9 V_F"
+num = 3
+"""
+    sc = S.load(write(tmp_path, text), dist=dist)
+    runs = sc.variants()
+    assert len(runs) == 6 and all(r.is_concrete for r in runs)
+    V = [r.fmus["plant"].parameters["V"] / r.V_F for r in runs]
+    assert V == pytest.approx([0.8, 0.85, 0.9] * 2)
+    open_, closed = runs[0], runs[3]
+    assert "ctrl" not in open_.fmus and all("ctrl" not in (c.source + c.target) for c in open_.connections)
+    assert closed.fmus["ctrl"].parameters["g_h"] == 7.0
+    assert closed.label == "closed, V = 0.8 V_F"
+
+
+def test_set_overrides(tmp_path, dist):
+    sc = S.load(write(tmp_path, GOOD), dist=dist,
+                overrides={"V": "400 ft/s", "ctrl.g_h": 3.0, "master.step": 0.002})
+    assert sc.fmus["plant"].parameters["V"] == pytest.approx(400 * FT)
+    assert sc.fmus["ctrl"].parameters["g_h"] == 3.0
+    assert sc.segments == [(0.1, 0.002)]
+
+
+# ------------------------------------------------------------- broken files
+
+def _edit(old, new):
+    assert old in GOOD, old
+    return GOOD.replace(old, new, 1)
+
+
+BROKEN = [
+    # (id, text, key in the message, words in the message)
+    ("bad TOML", GOOD + "\n[master\n", "", "bad TOML"),
+    ("negative step", _edit("step = 0.001", "step = -0.001"), "master.step", "must be > 0"),
+    ("zero step", _edit("step = 0.001", "step = 0"), "master.step", "must be > 0"),
+    ("stop before start", _edit("stop = 0.1", "stop = 0.1\nstart = 0.5"), "master.stop", "not after start"),
+    ("step does not divide", _edit("step = 0.001", "step = 0.03"), "master.stop", "does not divide"),
+    ("unknown algorithm", _edit("stop = 0.1", "stop = 0.1\nalgorithm = \"newton\""), "master.algorithm", "not one of"),
+    ("unknown FMU", _edit('fmu = "VelocityFeedback"', 'fmu = "VelocityFeedbak"'), "fmu.ctrl.fmu", "unknown FMU"),
+    ("missing FMU file", _edit('fmu = "VelocityFeedback"', 'fmu = "nowhere/X.fmu"'), "fmu.ctrl.fmu", "no FMU file"),
+    ("unknown variable", _edit('from = "plant.h_dot"', 'from = "plant.h_dott"'), "connection[0].from",
+     "closest: h_dot"),
+    ("unknown instance", _edit('from = "plant.h_dot"', 'from = "plantt.h_dot"'), "connection[0].from",
+     "no instance 'plantt'"),
+    ("input -> input", _edit('from = "plant.h_dot"', 'from = "plant.u"'), "connection[0].from", "not an output"),
+    ("output -> output", _edit('to = "ctrl.h_dot"', 'to = "plant.h"'), "connection[0].to", "not an input"),
+    ("to a parameter", _edit('to = "ctrl.h_dot"', 'to = "ctrl.g_h"'), "connection[0].to", "parameter, not an input"),
+    ("units differ", _edit('from = "plant.h_dot"', 'from = "plant.h"'), "connection[0]", "units differ"),
+    ("two sources", GOOD + '[[connection]]\nfrom = "plant.h_dot"\nto = "ctrl.h_dot"\n', "connection",
+     "driven by both"),
+    ("derivative of another instance", _edit('derivative = "load.f_b_dot"', 'derivative = "plant.h_dot"'),
+     "connection[3].derivative", "must be an output of load"),
+    ("receiver cannot interpolate", GOOD + '[[connection]]\nfrom = "load.w_G"\nto = "ctrl.h_dot"\n'
+     'derivative = "load.w_G_dot"\n', "connection[4].derivative", "canInterpolateInputs"),
+    ("unknown shared parameter", _edit("zeta_beta = 0.02", "zeta_betta = 0.02"), "parameters.zeta_betta",
+     "closest: zeta_beta"),
+    ("set an output", _edit("g_h = 1.0,", "u = 1.0,"), "fmu.ctrl.parameters.u", "is an output"),
+    ("wrong dimension", _edit('P_m = "1 lbf/ft"', 'P_m = "1 lbf"'), "fmu.load.parameters.P_m", "dimension"),
+    ("integer parameter", _edit("kind = 1", "kind = 1.5"), "fmu.load.parameters.kind", "Integer"),
+    ("sweep unknown name", GOOD + '[sweep]\nparameter = "Vee"\nvalues = [1.0]\n', "sweep.parameter",
+     "no FMU instance has a parameter 'Vee'"),
+    ("sweep empty", GOOD + '[sweep]\nparameter = "V"\nvalues = []\n', "sweep.values", "non-empty"),
+    ("case removes unknown", GOOD + '[[case]]\nlabel = "x"\nremove = ["ctl"]\n', "case[0].remove[0]",
+     "closest: ctrl"),
+    ("unknown top key", "recrd = [1]\n" + GOOD, "recrd", "unknown key"),
+    ("record unknown", _edit('"plant.alpha"', '"plant.alfa"'), "record[1]", "closest: alpha"),
+    ("no FMUs", "[master]\nstop = 1.0\n", "fmu", "no FMU instances"),
+]
+
+
+@pytest.mark.parametrize("text, key, words", [b[1:] for b in BROKEN], ids=[b[0] for b in BROKEN])
+def test_broken_files(tmp_path, dist, text, key, words):
+    path = write(tmp_path, text)
+    with pytest.raises(S.ScenarioError) as err:
+        S.load(path, dist=dist)
+    e = err.value
+    assert e.file == str(path) and str(path) in str(e)
+    assert e.key == key, str(e)
+    assert words in e.message, str(e)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(S.ScenarioError, match="no such scenario file"):
+        S.load(tmp_path / "absent.toml")
+
+
+def test_algebraic_loop_is_refused(tmp_path, dist):
+    """A cycle through outputs that feed through (controller u -> plant u -> plant L, which
+    depends on the inputs -> controller) cannot be ordered: refused before running."""
+    from dataclasses import replace
+
+    from wingflap import master
+
+    sc = S.load(write(tmp_path, GOOD), dist=dist)
+    assert master.step_order(sc) == ["ctrl", "plant", "load"]
+    loop = replace(sc, connections=[S.Connection("ctrl.u", "plant.u"), S.Connection("plant.L", "ctrl.h_dot")])
+    with pytest.raises(S.ScenarioError, match="algebraic loop"):
+        master.step_order(loop)
