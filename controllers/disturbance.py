@@ -9,6 +9,7 @@ w_G_dot are the right derivatives, what a master needs for first-order hold.
 from fmu_common import WingflapSlave
 
 from wingflap import loads
+from wingflap import variables as decl
 
 
 class Disturbance(WingflapSlave):
@@ -25,7 +26,7 @@ class Disturbance(WingflapSlave):
         self.parameter("r", 1.0, "pulse shape: 1 explosive blast, 2 symmetric sonic boom, 1 < r < 2 asymmetric N-wave")
         self.parameter("w_0", 1.0, "gust amplitude (m/s, positive up): step value or 1-cos peak")
         self.parameter("L_g", 25.0, "graded gust length (m); duration L_g / V")
-        self.parameter("V", 121.92, "flight speed that carries the section through the gust (m/s); set it equal to the plant's V")
+        self.parameter("V", decl.default_parameters()["V"], "flight speed that carries the section through the gust (m/s); set it equal to the plant's V")
         self.parameter("t_0", 0.0, "onset time of the load (s)")
         for name, i, desc in (("f_b", 0, "pulse load per unit span (N/m, positive down)"),
                               ("f_b_dot", 1, "right time derivative of f_b (N/(m.s)), for first-order hold"),
