@@ -406,3 +406,108 @@ def run_ssp_libcosim(path: Path, step: float, stop: float, outputs) -> "np.ndarr
         result[:, 0] = (start_ns + np.arange(n) * step_ns) * 1e-9
     del observer, ex
     return result
+
+
+# ------------------------------------------------------------- scenarios
+
+def pick_variant(scenario, variant=None):
+    """One concrete run of a scenario: by its label (or index) when it has several."""
+    runs = scenario.variants()
+    if variant is None:
+        if len(runs) == 1:
+            return runs[0]
+        labels = "; ".join(f"[{i}] {r.label!r}" for i, r in enumerate(runs))
+        raise SspError(f"{scenario.file}: {len(runs)} runs (cases x sweep); choose one with "
+                       f"--variant LABEL or INDEX: {labels}")
+    if isinstance(variant, int) or (isinstance(variant, str) and variant.isdigit()):
+        i = int(variant)
+        if not 0 <= i < len(runs):
+            raise SspError(f"{scenario.file}: variant index {i} out of range 0..{len(runs) - 1}")
+        return runs[i]
+    for r in runs:
+        if r.label == variant:
+            return r
+    import difflib
+    near = difflib.get_close_matches(variant, [r.label for r in runs], n=3, cutoff=0.3)
+    raise SspError(f"{scenario.file}: no run labelled {variant!r}"
+                   + (f"; closest: {', '.join(map(repr, near))}" if near else ""))
+
+
+def system_from_scenario(scenario, variant=None) -> tuple:
+    """(System, notes) for one concrete run of a scenario (wingflap.scenario.Scenario).
+
+    Parameters are the SI values the master sets (shared [parameters], per-FMU
+    tables, case and sweep values, "k V_F" and unit strings resolved by the
+    Scenario). notes lists what SSP cannot carry: derivative connections
+    (dropped: no input derivatives in SSP 1.0) and a Gauss-Seidel order (a
+    fixed-step SSP master exchanges once per step: Jacobi).
+    """
+    sc = pick_variant(scenario, variant)
+    steps = {h for _, h in sc.segments}
+    if len(steps) != 1:
+        raise SspError(f"{sc.file}: master.steps has {len(steps)} different step sizes; an SSP "
+                       "fixed-step experiment has one (export a scenario with a single step)")
+    notes = []
+    derivs = [c for c in sc.connections if c.derivative]
+    if derivs:
+        notes.append("derivative connections dropped (SSP 1.0 has no input derivatives): "
+                     + ", ".join(f"{c.derivative} for {c.target}" for c in derivs))
+    if sc.algorithm != "jacobi" and sc.connections:
+        notes.append(f"the scenario's master runs {sc.algorithm}; libcosim's fixed-step master "
+                     "is Jacobi (compare with [master] algorithm = \"jacobi\")")
+    components = tuple(Component(name, Path(inst.path), dict(inst.parameters))
+                       for name, inst in sc.fmus.items())
+    connections = tuple(Connection(*c.src, *c.dst) for c in sc.connections)
+    desc = sc.description + (f" [{sc.label}]" if sc.label else "")
+    system = System(name=sc.name, components=components, connections=connections,
+                    start=float(sc.start), stop=float(sc.stop), step=float(steps.pop()),
+                    description=desc.strip())
+    return system, notes
+
+
+def export_ssp(scenario, path, variant=None) -> Path:
+    """Write one run of a scenario (a Scenario or a scenario file) as an SSP archive."""
+    if isinstance(scenario, (str, os.PathLike)):
+        from . import scenario as _scenario
+        scenario = _scenario.load(scenario)
+    system, _ = system_from_scenario(scenario, variant)
+    return write_ssp(system, Path(path))
+
+
+def main(argv=None) -> int:
+    from . import scenario as _scenario
+    from .master import _parse_set
+
+    ap = argparse.ArgumentParser(
+        prog="wingflap export-ssp",
+        description="Export one run of a scenario as an SSP 1.0 archive (SystemStructure.ssd + "
+                    "resources/*.fmu), runnable by SSP tools such as libcosim.")
+    ap.add_argument("scenario", type=Path)
+    ap.add_argument("-o", "--output", type=Path, default=None,
+                    help="archive to write (default: <scenario name>.ssp)")
+    ap.add_argument("--variant", default=None,
+                    help="label (or index) of the run to export when the scenario has cases/a sweep")
+    ap.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a parameter, as for wingflap run")
+    ap.add_argument("--stop", type=float, default=None, help="stop time (s), overrides the file")
+    ap.add_argument("--dist", type=Path, default=None, help="folder of built FMUs (default: dist/)")
+    ap.add_argument("--list", action="store_true", help="list the scenario's runs and exit")
+    args = ap.parse_args(argv)
+    try:
+        sc = _scenario.load(args.scenario, dist=args.dist, overrides=_parse_set(args.set),
+                            stop=args.stop)
+        if args.list:
+            for i, r in enumerate(sc.variants()):
+                print(f"[{i}] {r.label or '(single run)'}")
+            return 0
+        system, notes = system_from_scenario(sc, args.variant)
+        out = args.output or Path(f"{system.name}.ssp")
+        write_ssp(system, out)
+    except (_scenario.ScenarioError, SspError) as e:
+        print(f"wingflap export-ssp: {e}", file=sys.stderr)
+        return 1
+    for note in notes:
+        print(f"note: {note}", file=sys.stderr)
+    print(f"{out}: {len(system.components)} FMU(s), {len(system.connections)} connection(s), "
+          f"step {system.step:g} s, stop {system.stop:g} s")
+    return 0

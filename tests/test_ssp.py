@@ -1,0 +1,206 @@
+"""SSP export: the archive libcosim runs reproduces `wingflap run` on the same system.
+
+Why the tolerances: libcosim's fixed-step master is Jacobi (every FMU steps
+from t_k with the others' outputs at t_k; a feedthrough controller's command
+therefore lags one step). Run against the master's Jacobi mode (or against
+Gauss-Seidel where no output feeds through, the open loop: there the two
+orders coincide), the two runs make the same FMI calls with the same values;
+they differ only in how the communication time is formed (libcosim: an integer
+nanosecond clock, the master: a float grid), which can change the step size the
+plant sees in its last bits and so its cached discretisation. That is round-off:
+measured ~1e-14 of each signal's peak after 2000 steps; the tests allow 1e-10,
+still far below the O(step) ~1e-3 relative change of a one-step shift of the
+control, which the Gauss-Seidel comparison below shows and measures.
+"""
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lxml import etree
+
+from wingflap import flutter, master, model, scenario, ssp
+
+STEP = 1e-3
+STOP = 2.0          # s: a blast of 0.05 s, then two seconds of response
+ROUND_OFF = 1e-10   # relative to each signal's peak (see the module docstring)
+RECORD = ["plant.h", "plant.alpha", "plant.beta", "plant.u", "plant.f_b", "plant.L", "plant.M",
+          "plant.T", "plant.x[7]"]
+
+NS = {"ssd": ssp.SSD_NS, "ssc": ssp.SSC_NS, "ssv": ssp.SSV_NS, "osp": ssp.OSP_NS}
+
+
+def scenario_text(controlled: bool, algorithm: str = "gauss-seidel", speed: str = "1.02 V_F",
+                  stop: float = STOP, step: float = STEP) -> str:
+    """Plant + blast (+ LQR), no input derivatives (SSP cannot carry them)."""
+    record = RECORD + (["ctrl.u"] if controlled else [])
+    lines = [
+        'name = "ssp_check"',
+        f"record = {record!r}".replace("'", '"'),
+        "[master]", f"stop = {stop!r}", f"step = {step!r}", f'algorithm = "{algorithm}"',
+        "[parameters]", f'V = "{speed}"', "zeta_beta = 0.02",
+        "[fmu.plant]", 'fmu = "WingFlap"',
+        "[fmu.load]", 'fmu = "Disturbance"',
+        'parameters = { kind = 1, P_m = "1 lbf/ft", t_p = 0.05, r = 1.0 }',
+        "[[connection]]", 'from = "load.f_b"', 'to = "plant.f_b"',
+    ]
+    if controlled:
+        lines += ["[fmu.ctrl]", 'fmu = "LQR"', "parameters = { q_disp = 1.0, r_u = 1e-6 }"]
+        for k in range(1, 11):
+            lines += ["[[connection]]", f'from = "plant.x[{k}]"', f'to = "ctrl.x[{k}]"']
+        lines += ["[[connection]]", 'from = "ctrl.u"', 'to = "plant.u"']
+    return "\n".join(lines) + "\n"
+
+
+def load(tmp_path: Path, dist: Path, name: str, **kw) -> scenario.Scenario:
+    path = tmp_path / f"{name}.toml"
+    path.write_text(scenario_text(**kw))
+    return scenario.load(path, dist=dist, build=False)   # the `dist` fixture built them
+
+
+def both(sc: scenario.Scenario, tmp_path: Path, name: str):
+    """(master result, libcosim array) of the same scenario and step."""
+    res = master.run(sc)
+    archive = ssp.export_ssp(sc, tmp_path / f"{name}.ssp")
+    step = sc.segments[0][1]
+    got = ssp.run_ssp_libcosim(archive, step, sc.stop, res.names)
+    return res, got
+
+
+def relative_errors(res, got) -> dict:
+    out = {}
+    for j, name in enumerate(res.names):
+        peak = np.max(np.abs(res.data[:, j]))
+        out[name] = np.max(np.abs(res.data[:, j] - got[:, 1 + j])) / peak if peak else \
+            np.max(np.abs(got[:, 1 + j]))
+    return out
+
+
+@pytest.fixture(scope="module")
+def closed_loop(tmp_path_factory, dist):
+    tmp = tmp_path_factory.mktemp("ssp_closed")
+    sc = load(tmp, dist, "closed_jacobi", controlled=True, algorithm="jacobi")
+    return sc, *both(sc, tmp, "closed_jacobi")
+
+
+def test_open_loop_blast_matches_master(tmp_path, dist):
+    """Plant + Disturbance: no output feeds through, so the master's Gauss-Seidel
+    order and libcosim's Jacobi exchange the same values; only round-off differs."""
+    sc = load(tmp_path, dist, "open", controlled=False, speed="0.95 V_F")
+    res, got = both(sc, tmp_path, "open")
+    np.testing.assert_allclose(got[:, 0], res.time, rtol=0, atol=1e-12)
+    assert np.max(np.abs(res.data[:, res.names.index("plant.h")])) > 1e-6   # it moved
+    errors = relative_errors(res, got)
+    assert max(errors.values()) < ROUND_OFF, errors
+
+
+def test_closed_loop_lqr_matches_master_jacobi(closed_loop):
+    sc, res, got = closed_loop
+    assert got.shape == (len(res.time), 1 + len(res.names))
+    np.testing.assert_allclose(got[:, 0], res.time, rtol=0, atol=1e-12)
+    u = res.data[:, res.names.index("ctrl.u")]
+    assert np.max(np.abs(u)) > 0.1          # the controller acts (N.m/m)
+    errors = relative_errors(res, got)
+    assert max(errors.values()) < ROUND_OFF, errors
+
+
+def test_gauss_seidel_differs_by_order_of_the_step(tmp_path, dist):
+    """libcosim (Jacobi: u lags one step) vs the master's Gauss-Seidel (u(t_k) = f(y(t_k))):
+    the difference is a one-step delay of the control, first order in the step."""
+    diffs = []
+    for step in (2e-3, 1e-3):
+        sc = load(tmp_path, dist, f"gs{step:g}", controlled=True, step=step, stop=1.0)
+        res, got = both(sc, tmp_path, f"gs{step:g}")
+        diffs.append(relative_errors(res, got)["plant.alpha"])
+    assert diffs[1] > 1e3 * ROUND_OFF                     # far above round-off
+    assert 1.6 < diffs[0] / diffs[1] < 2.4, diffs         # O(step)
+
+
+def test_archive_holds_the_resolved_parameters(closed_loop, tmp_path):
+    """The SSD holds what the master sets: SI values, "1.02 V_F" resolved with an
+    independent flutter computation, units in ft converted; FMUs in resources/."""
+    sc, res, _ = closed_loop
+    archive = ssp.export_ssp(sc, tmp_path / "params.ssp")
+    with zipfile.ZipFile(archive) as z:
+        names = set(z.namelist())
+        root = etree.fromstring(z.read("SystemStructure.ssd"))
+    assert names == {"SystemStructure.ssd", "resources/WingFlap.fmu", "resources/Disturbance.fmu",
+                     "resources/LQR.fmu"}
+    assert root.tag == f"{{{ssp.SSD_NS}}}SystemStructureDescription" and root.get("version") == "1.0"
+
+    def param(component, name):
+        el = root.find(f".//ssd:Component[@name='{component}']//ssv:Parameter[@name='{name}']", NS)
+        assert el is not None, f"{component}.{name} missing"
+        (value,) = list(el)
+        return etree.QName(value).localname, value.get("value")
+
+    V_F = flutter.flutter_speed(dict(model.default_parameters(), zeta_beta=0.02))
+    for comp in ("plant", "ctrl"):                  # [parameters] V applies to both
+        kind, text = param(comp, "V")
+        assert kind == "Real" and float(text) == pytest.approx(1.02 * V_F, rel=1e-12)
+    kind, text = param("load", "P_m")                                    # "1 lbf/ft"
+    assert kind == "Real" and float(text) == pytest.approx(4.4482216152605 / 0.3048, rel=1e-15)
+    for comp, inst in sc.fmus.items():          # exactly what the master sets: repr round-trips
+        for name, value in inst.parameters.items():
+            assert param(comp, name)[1] == (repr(float(value)) if isinstance(value, float) else str(value))
+    assert param("load", "kind") == ("Integer", "1")
+    assert param("ctrl", "r_u") == ("Real", "1e-06")
+
+    conns = root.findall(".//ssd:Connections/ssd:Connection", NS)
+    assert len(conns) == len(sc.connections) == 12
+    fixed = root.find("ssd:DefaultExperiment//osp:FixedStepAlgorithm", NS)
+    assert float(fixed.get("baseStepSize")) == STEP
+    assert float(root.find("ssd:DefaultExperiment", NS).get("stopTime")) == STOP
+    # every connector carries its type and, where the FMU declares one, its unit
+    h = root.find(".//ssd:Component[@name='plant']/ssd:Connectors/ssd:Connector[@name='h']", NS)
+    assert h.get("kind") == "output" and h.find("ssc:Real", NS).get("unit") == "m"
+    assert root.find("ssd:Units/ssc:Unit[@name='m']/ssc:BaseUnit", NS).get("m") == "1"
+
+
+def test_failed_export_leaves_no_file(tmp_path, dist):
+    sc = load(tmp_path, dist, "atomic", controlled=False)
+    target = tmp_path / "out.ssp"
+    target.write_bytes(b"previous")
+    system, _ = ssp.system_from_scenario(sc)
+    bad = ssp.System(system.name, system.components + (ssp.Component("ghost", tmp_path / "nope.fmu"),),
+                     system.connections, system.start, system.stop, system.step)
+    with pytest.raises(Exception):
+        ssp.write_ssp(bad, target)
+    assert target.read_bytes() == b"previous"
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".out.ssp")) == []
+    wrong = ssp.System(system.name, (ssp.Component("plant", system.components[0].fmu,
+                                                   {"no_such_parameter": 1.0}),),
+                       (), system.start, system.stop, system.step)
+    with pytest.raises(ssp.SspError, match="no_such_parameter"):
+        ssp.write_ssp(wrong, target)
+    assert target.read_bytes() == b"previous"
+
+
+def test_cli_exports_one_variant_and_names_the_choices(tmp_path, dist, capsys, monkeypatch):
+    from wingflap import cli
+    monkeypatch.setenv("WINGFLAP_DIST", str(dist))
+    shipped = Path(scenario.__file__).resolve().parents[1] / "scenarios" / "fig11_lqr_flutter_speed.toml"
+    out = tmp_path / "fig11.ssp"
+    assert cli.main(["export-ssp", str(shipped), "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "--variant" in err and "LQR, V = V_F" in err
+    assert not out.exists()
+    assert cli.main(["export-ssp", str(shipped), "-o", str(out), "--variant", "LQR, V = V_F"]) == 0
+    captured = capsys.readouterr()
+    assert "derivative connections dropped" in captured.err      # said, not silently lost
+    with zipfile.ZipFile(out) as z:
+        assert "resources/LQR.fmu" in z.namelist()
+    assert ssp.default_experiment(out)[2] == pytest.approx(1e-3)
+
+
+def test_runner_names_a_bad_output(closed_loop, tmp_path):
+    sc, _, _ = closed_loop
+    archive = ssp.export_ssp(sc, tmp_path / "bad_output.ssp")
+    with pytest.raises(ssp.SspError, match="ctrl.*no variable 'nope'"):
+        ssp.run_ssp_libcosim(archive, STEP, 0.01, ["ctrl.nope"])
+    with pytest.raises(ssp.SspError, match="no component 'pilot'"):
+        ssp.run_ssp_libcosim(archive, STEP, 0.01, ["pilot.u"])
+    with pytest.raises(ssp.SspError, match="whole number of steps"):
+        ssp.run_ssp_libcosim(archive, STEP, 0.0105, ["ctrl.u"])
