@@ -472,3 +472,28 @@ def test_docs_contain_the_generated_variables_table():
     text = build_plant.DOCS.read_text()
     assert build_plant.variables_markdown() in text, \
         "docs/fmu.md is stale: run python -m wingflap.build_plant --update-docs"
+
+
+# ----------------------------------------------------------------- build
+
+def test_ensure_built_rebuilds_only_when_stale(tmp_path):
+    """Built once; not rebuilt while newer than its inputs; rebuilt when any
+    input (here: made to look newer by ageing the FMU) is newer."""
+    import os
+    fmu = build_plant.ensure_built(tmp_path)["WingFlap"]
+    first = fmu.stat().st_mtime_ns
+    assert not build_plant.is_stale(fmu)
+    assert build_plant.ensure_built(tmp_path)["WingFlap"].stat().st_mtime_ns == first
+    newest = max(p.stat().st_mtime for p in build_plant.generator_inputs())
+    os.utime(fmu, (newest - 10, newest - 10))
+    assert build_plant.is_stale(fmu)
+    build_plant.ensure_built(tmp_path)
+    assert not build_plant.is_stale(fmu)
+    assert build_plant.generator_inputs()[-3:][0] == decl.DECLARATION
+
+
+def test_generated_header_matches_declaration():
+    h = build_plant.variables_header()
+    for v in decl.variables():
+        assert f"#define VR_{build_plant.c_identifier(v.name)} {v.value_reference}\n" in h
+    assert f'#define WF_GUID "{decl.declaration().model["guid"]}"' in h
