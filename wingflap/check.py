@@ -106,8 +106,10 @@ def _start(variable) -> float:
     return float(s)
 
 
-def host_spec(fmu_dir: Path, md) -> str:
-    """The spec file of check_host.c for an unpacked FMU (see that file)."""
+def host_spec(fmu_dir: Path, md, stop_time: float | None = None) -> str:
+    """The spec file of check_host.c for an unpacked FMU (see that file).
+
+    stop_time: instead of the default experiment's (tests use a short run)."""
     cs = md.coSimulation
     if cs is None:
         raise ValueError("not a co-simulation FMU")
@@ -118,6 +120,8 @@ def host_spec(fmu_dir: Path, md) -> str:
     start = float(de.startTime) if de and de.startTime is not None else 0.0
     stop = float(de.stopTime) if de and de.stopTime is not None else start + 1.0
     step = float(de.stepSize) if de and de.stepSize is not None else (stop - start) / 1000
+    if stop_time is not None:
+        stop = float(stop_time)
     lines = [f"library {library}", f"guid {md.guid}",
              f"resources {(fmu_dir / 'resources').as_uri()}",
              f"time {start!r} {stop!r} {step!r}",
@@ -226,14 +230,14 @@ def check_vdmcheck(fmu: Path, jar: str | None = None) -> Result:
     return Result("vdmcheck", "fail", out or f"VDMCheck2 exit status {p.returncode}")
 
 
-def check_host(fmu: Path, workdir: Path) -> Result:
+def check_host(fmu: Path, workdir: Path, stop_time: float | None = None) -> Result:
     try:
         md = model_description(fmu)
         unpacked = workdir / f"unpacked-{Path(fmu).stem}"
         with zipfile.ZipFile(fmu) as z:
             z.extractall(unpacked)
         spec = workdir / f"{Path(fmu).stem}.spec"
-        spec.write_text(host_spec(unpacked, md))
+        spec.write_text(host_spec(unpacked, md, stop_time))
         binary = build_host(workdir)
         env = python_preload_env() if is_pythonfmu(md) else dict(os.environ)
     except (OSError, ValueError, RuntimeError, zipfile.BadZipFile) as e:
@@ -316,8 +320,9 @@ def check_crosscheck(fmu: Path, out_dir: Path, model: str) -> Result:
 
 
 def check_fmu(fmu: Path, skip=(), cross_check: Path | None = None,
-              vdmcheck_jar: str | None = None, workdir: Path | None = None) -> Report:
-    """Run every check not in ``skip`` on one FMU."""
+              vdmcheck_jar: str | None = None, workdir: Path | None = None,
+              host_stop_time: float | None = None) -> Report:
+    """Run every check not in ``skip`` on one FMU (host_stop_time: see host_spec)."""
     fmu = Path(fmu)
     report = Report(str(fmu))
     if not fmu.is_file():
@@ -340,7 +345,7 @@ def check_fmu(fmu: Path, skip=(), cross_check: Path | None = None,
             elif name == "vdmcheck":
                 report.results.append(check_vdmcheck(fmu, vdmcheck_jar))
             elif name == "host":
-                report.results.append(check_host(fmu, workdir))
+                report.results.append(check_host(fmu, workdir, host_stop_time))
             elif name == "cosim":
                 report.results.append(check_cosim(fmu))
             elif name == "crosscheck" and cross_check is not None:
