@@ -4,8 +4,8 @@
 
 Builds dist/WingFlap.fmu if needed, compiles tests/fuzz/fuzz_plant.c with the
 plant sources the FMU carries (clang, -fsanitize=fuzzer,address,undefined),
-seeds a corpus (kept in --corpus, default .fuzz-corpus/, so that later runs
-start where this one stopped) and prints executions per second, coverage and
+seeds a corpus (kept in --corpus, default ~/.cache/wingflap/fuzz-corpus, so that
+later runs start where this one stopped) and prints executions per second, coverage and
 corpus size.  Exit status: libFuzzer's (non-zero: a crash, leak or timeout
 was found; the reproducer is written as crash-*/leak-*/timeout-* in the
 corpus folder's parent).
@@ -32,7 +32,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=int, default=300, help="total fuzzing time (default 300)")
     ap.add_argument("--jobs", type=int, default=1, help="parallel fuzzing processes (default 1)")
     ap.add_argument("--fmu", type=Path, default=None, help="plant FMU (default: build dist/WingFlap.fmu)")
-    ap.add_argument("--corpus", type=Path, default=REPO / ".fuzz-corpus", help="corpus folder (kept)")
+    ap.add_argument("--corpus", type=Path, default=Path.home() / ".cache" / "wingflap" / "fuzz-corpus",
+                    help="corpus folder, kept between runs (default ~/.cache/wingflap/fuzz-corpus)")
     args = ap.parse_args(argv)
     if fuzzbuild.find_clang() is None:
         print("clang not found: apt-get install clang", file=sys.stderr)
