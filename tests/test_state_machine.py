@@ -78,7 +78,7 @@ def child(fmu_path: str) -> None:
 
     md = read_model_description(fmu_path, validate=False)
     by_name = {v.name: v for v in md.modelVariables}
-    pick = lambda pred: next(v for v in md.modelVariables if pred(v))  # noqa: E731
+    pick = lambda pred: next((v for v in md.modelVariables if pred(v)), None)  # noqa: E731
     out = pick(lambda v: v.causality == "output" and v.type == "Real")
     inp = pick(lambda v: v.causality == "input" and v.type == "Real")
     fixed = pick(lambda v: v.causality == "parameter" and v.variability == "fixed" and v.type == "Real")
@@ -180,8 +180,14 @@ def child(fmu_path: str) -> None:
     reference = normal_run(c)
     fmu.fmi2FreeInstance(c)
 
+    needs = {"fmi2GetReal(output)": out, "fmi2SetReal(output)": out, "fmi2SetReal(input)": inp,
+             "fmi2SetReal(fixed parameter)": fixed, "fmi2SetReal(tunable parameter)": tunable,
+             "fmi2GetInteger(parameter)": fixed_int, "fmi2SetInteger(fixed parameter)": fixed_int}
     rows = []
     for state, function in FORBIDDEN + SUCCEED:
+        if function in needs and needs[function] is None:
+            continue  # the FMU has no such variable
+        print(f"calling {function} in {state}", file=sys.stderr, flush=True)  # names a crash
         c = instantiate()
         t = drive(c, state)
         del log[:]
@@ -199,6 +205,7 @@ def child(fmu_path: str) -> None:
 
     null_rows = []
     for function in NULL_FUNCTIONS:
+        print(f"calling {function} on NULL", file=sys.stderr, flush=True)
         st = status_of(calls(None, 0.0)[function])
         null_rows.append(dict(function=function, status=st))
     fmu.fmi2FreeInstance(None)  # must be a no-op
@@ -218,7 +225,8 @@ def table(plant_fmu):
 
 @pytest.mark.parametrize("state,function", FORBIDDEN)
 def test_forbidden_call_is_refused_and_instance_recovers(table, state, function):
-    row = table[0][(state, function)]
+    row = table[0].get((state, function))
+    assert row, f"the plant has no variable for {function}"  # it has every kind
     assert row["status"] == fmi2Error, f"{function} in {state} returned {row['status']}, want fmi2Error"
     name = function.split("(")[0]
     assert any(name in m for m in row["messages"]), \
@@ -229,7 +237,8 @@ def test_forbidden_call_is_refused_and_instance_recovers(table, state, function)
 
 @pytest.mark.parametrize("state,function", SUCCEED)
 def test_allowed_call_succeeds(table, state, function):
-    row = table[0][(state, function)]
+    row = table[0].get((state, function))
+    assert row, f"the plant has no variable for {function}"
     assert row["status"] == fmi2OK, f"{function} in {state} returned {row['status']}; {row['messages']}"
     assert row["rerun_same"]
 
