@@ -468,7 +468,7 @@ def main(argv=None) -> int:
         for q in sc.plot["variables"][:3]:
             if q in m:
                 parts.append(f"peak|{q}| = {m[q]['peak']:.4g}")
-        if "control" in r.metrics:
+        if "control" in r.metrics and r.metrics["control"]["variable"] not in sc.plot["variables"][:3]:
             parts.append(f"peak|u| = {r.metrics['control']['peak_u']:.4g}")
         print("  " + "  ".join(parts))
     return 0
