@@ -122,7 +122,7 @@ def test_master_equals_monolithic_sample_and_hold(tmp_path, dist, algorithm):
     scale = np.abs(X[:, :3]).max(axis=0)
     err = np.abs(states(res) - X[:, :3]).max(axis=0) / scale
     assert scale.min() > 0
-    assert err.max() < 1e-7, err
+    assert err.max() < 1e-9, err
     # the held control the plant saw is the law applied to the sampled state
     u_expect = -(X[:-1] @ K)
     if algorithm == "jacobi":
