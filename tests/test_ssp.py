@@ -32,19 +32,23 @@ RECORD = ["plant.h", "plant.alpha", "plant.beta", "plant.u", "plant.f_b", "plant
 NS = {"ssd": ssp.SSD_NS, "ssc": ssp.SSC_NS, "ssv": ssp.SSV_NS, "osp": ssp.OSP_NS}
 
 
+BLAST = ('parameters = { kind = 1, P_m = "1 lbf/ft", t_p = 0.05, r = 1.0 }', "f_b")
+GUST = ('parameters = { kind = 4, w_0 = "1 ft/s", L_g = "25 ft" }', "w_G")   # 1-cos gust
+
+
 def scenario_text(controlled: bool, algorithm: str = "gauss-seidel", speed: str = "1.02 V_F",
-                  stop: float = STOP, step: float = STEP) -> str:
-    """Plant + blast (+ LQR), no input derivatives (SSP cannot carry them)."""
-    record = RECORD + (["ctrl.u"] if controlled else [])
+                  stop: float = STOP, step: float = STEP, load=BLAST, plant: str = "") -> str:
+    """Plant + a load (+ LQR), no input derivatives (SSP cannot carry them)."""
+    record = RECORD + ["plant.w_G"] + (["ctrl.u"] if controlled else [])
+    load_parameters, load_output = load
     lines = [
         'name = "ssp_check"',
         f"record = {record!r}".replace("'", '"'),
         "[master]", f"stop = {stop!r}", f"step = {step!r}", f'algorithm = "{algorithm}"',
         "[parameters]", f'V = "{speed}"', "zeta_beta = 0.02",
-        "[fmu.plant]", 'fmu = "WingFlap"',
-        "[fmu.load]", 'fmu = "Disturbance"',
-        'parameters = { kind = 1, P_m = "1 lbf/ft", t_p = 0.05, r = 1.0 }',
-        "[[connection]]", 'from = "load.f_b"', 'to = "plant.f_b"',
+        "[fmu.plant]", 'fmu = "WingFlap"', plant,
+        "[fmu.load]", 'fmu = "Disturbance"', load_parameters,
+        "[[connection]]", f'from = "load.{load_output}"', f'to = "plant.{load_output}"',
     ]
     if controlled:
         lines += ["[fmu.ctrl]", 'fmu = "LQR"', "parameters = { q_disp = 1.0, r_u = 1e-6 }"]
@@ -85,15 +89,28 @@ def closed_loop(tmp_path_factory, dist):
     return sc, *both(sc, tmp, "closed_jacobi")
 
 
-def test_open_loop_blast_matches_master(tmp_path, dist):
+@pytest.mark.parametrize("load_, plant_, default_load, default_plant", [
+    # an Integer plant parameter away from its default (0: f_b on the plunge equation only)
+    (BLAST, "parameters = { f_b_distribution = 1 }", BLAST, ""),
+    # an Integer load parameter away from its default (kind = 1, a pulse)
+    (GUST, "", ('parameters = { w_0 = "1 ft/s", L_g = "25 ft" }', "w_G"), ""),
+], ids=["blast-uniform-pressure", "graded-gust"])
+def test_open_loop_matches_master(tmp_path, dist, load_, plant_, default_load, default_plant):
     """Plant + Disturbance: no output feeds through, so the master's Gauss-Seidel
-    order and libcosim's Jacobi exchange the same values; only round-off differs."""
-    sc = load(tmp_path, dist, "open", controlled=False, speed="0.95 V_F")
+    order and libcosim's Jacobi exchange the same values; only round-off differs.
+    The Integer parameters in the SSD reach the FMUs: with them at their defaults
+    the same system runs visibly differently."""
+    sc = load(tmp_path, dist, "open", controlled=False, speed="0.95 V_F", load=load_, plant=plant_)
     res, got = both(sc, tmp_path, "open")
     np.testing.assert_allclose(got[:, 0], res.time, rtol=0, atol=1e-12)
     assert np.max(np.abs(res.data[:, res.names.index("plant.h")])) > 1e-6   # it moved
     errors = relative_errors(res, got)
     assert max(errors.values()) < ROUND_OFF, errors
+    other = master.run(load(tmp_path, dist, "open_defaults", controlled=False, speed="0.95 V_F",
+                            load=default_load, plant=default_plant))
+    j = other.names.index("plant.beta")
+    beta = got[:, 1 + res.names.index("plant.beta")]
+    assert np.max(np.abs(other.data[:, j] - beta)) > 1e-3 * np.max(np.abs(beta))
 
 
 def test_closed_loop_lqr_matches_master_jacobi(closed_loop):
