@@ -245,7 +245,7 @@ def main(argv=None) -> int:
         rows["libcosim (SSP, Jacobi)"] = lc = peer_libcosim(tmp, dist, stop, step, args.repeat, names)
         sc = load(tmp, dist, stop, step, "gauss-seidel")
         p = sc.fmus["plant"].parameters
-        rows["fmpy simulate_fmu (plant + table)"] = peer_fmpy(
+        rows["fmpy simulate_fmu (plant + table)"] = fm = peer_fmpy(
             fmus["WingFlap"], p["V"], p["zeta_beta"], gs["result"], stop, step, args.repeat)
         rows["numpy loop (monolithic)"] = npl = peer_numpy(sc, stop, step, args.repeat)
         bench = peer_c_host(fmus["WingFlap"], tmp, args.c_steps)
@@ -258,6 +258,7 @@ def main(argv=None) -> int:
         alpha_np = X[:, model.STATE_NAMES.index("alpha")]
         a_ref = gs["result"].data[:, ia]
         np_err = np.max(np.abs(alpha_np - a_ref)) / np.max(np.abs(a_ref))
+        fm_err = np.max(np.abs(fm["result"]["alpha"] - a_ref)) / np.max(np.abs(a_ref))
         if args.profile:
             profile_master(sc, tmp / "profile.html")
 
@@ -276,6 +277,7 @@ def main(argv=None) -> int:
     print(f"{'C host: doStep + get 19 outputs':<36} {'':>9} {c_io / 1e3:9.3f} {'':>13} {c_io * 1e-9 / ours:8.4f}")
     print(f"\nlibcosim vs ours (Jacobi): max relative difference {lc_err:.2e} (of each signal's peak)")
     print(f"numpy loop vs ours (Gauss-Seidel): alpha max relative difference {np_err:.2e}")
+    print(f"fmpy (plant fed our u, f_b) vs ours (Gauss-Seidel): alpha max relative difference {fm_err:.2e}")
     print("\ntargets: ours <= libcosim: "
           f"{'met' if ours <= lc['per_step_s'] else 'MISSED'} ({lc['per_step_s'] / ours:.2f}x); "
           f"ours within 3x of the numpy loop: {'met' if ours <= 3 * npl['per_step_s'] else 'MISSED'} "
