@@ -29,6 +29,7 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+import time
 import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -49,6 +50,7 @@ class Result:
     check: str
     status: str  # "pass", "fail" or "skipped"
     detail: str = ""
+    seconds: float = 0.0  # wall time of the check
 
 
 @dataclass
@@ -340,6 +342,8 @@ def check_fmu(fmu: Path, skip=(), cross_check: Path | None = None,
             if name in skip:
                 report.results.append(Result(name, "skipped", "--skip " + name))
                 continue
+            t0 = time.perf_counter()
+            n0 = len(report.results)
             if name == "validate":
                 report.results.append(check_validate(fmu))
             elif name == "vdmcheck":
@@ -350,6 +354,8 @@ def check_fmu(fmu: Path, skip=(), cross_check: Path | None = None,
                 report.results.append(check_cosim(fmu))
             elif name == "crosscheck" and cross_check is not None:
                 report.results.append(check_crosscheck(fmu, Path(cross_check), report.model))
+            if len(report.results) > n0:
+                report.results[-1].seconds = round(time.perf_counter() - t0, 3)
     finally:
         if own_tmp:
             shutil.rmtree(workdir, ignore_errors=True)
@@ -361,8 +367,8 @@ def format_report(report: Report, skip=()) -> str:
     lines = [head]
     for r in report.results:
         detail = r.detail.strip().splitlines() or [""]
-        lines.append(f"  {r.status:<8} {r.check:<11} {detail[0]}")
-        lines += [f"  {'':<8} {'':<11} {d}" for d in detail[1:]]
+        lines.append(f"  {r.status:<8} {r.check:<11} {r.seconds:6.1f} s  {detail[0]}")
+        lines += [f"  {'':<8} {'':<11} {'':<8}  {d}" for d in detail[1:]]
     return "\n".join(lines)
 
 
