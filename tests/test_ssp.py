@@ -196,20 +196,32 @@ def test_failed_export_leaves_no_file(tmp_path, dist):
 
 
 def test_cli_exports_one_variant_and_names_the_choices(tmp_path, dist, capsys, monkeypatch):
+    """Cases x sweep -> the command asks for --variant, listing the runs; what SSP cannot
+    carry (input derivatives) is said, not silently lost."""
     from wingflap import cli
     monkeypatch.setenv("WINGFLAP_DIST", str(dist))
-    shipped = Path(scenario.__file__).resolve().parents[1] / "scenarios" / "fig11_lqr_flutter_speed.toml"
-    out = tmp_path / "fig11.ssp"
-    assert cli.main(["export-ssp", str(shipped), "-o", str(out)]) == 1
+    text = scenario_text(controlled=True).replace(
+        'to = "plant.f_b"', 'to = "plant.f_b"\nderivative = "load.f_b_dot"')
+    text += ('[[case]]\nlabel = "open loop"\nremove = ["ctrl"]\n'
+             '[[case]]\nlabel = "LQR"\n'
+             '[sweep]\nparameter = "V"\nvalues = ["0.9 V_F", "1.02 V_F"]\n')
+    path = tmp_path / "cases.toml"
+    path.write_text(text)
+    out = tmp_path / "cases.ssp"
+    assert cli.main(["export-ssp", str(path), "-o", str(out)]) == 1
     err = capsys.readouterr().err
-    assert "--variant" in err and "LQR, V = V_F" in err
+    assert "4 runs" in err and "--variant" in err and "'LQR, V = 1.02 V_F'" in err
     assert not out.exists()
-    assert cli.main(["export-ssp", str(shipped), "-o", str(out), "--variant", "LQR, V = V_F"]) == 0
-    captured = capsys.readouterr()
-    assert "derivative connections dropped" in captured.err      # said, not silently lost
+    assert cli.main(["export-ssp", str(path), "-o", str(out), "--variant", "LQR, V = 1.02 V_F"]) == 0
+    assert "derivative connections dropped" in capsys.readouterr().err
     with zipfile.ZipFile(out) as z:
         assert "resources/LQR.fmu" in z.namelist()
-    assert ssp.default_experiment(out)[2] == pytest.approx(1e-3)
+        root = etree.fromstring(z.read("SystemStructure.ssd"))
+    assert root.find(".//ssd:Component[@name='ctrl']", NS) is not None
+    assert cli.main(["export-ssp", str(path), "-o", str(out), "--variant", "0"]) == 0   # by index
+    with zipfile.ZipFile(out) as z:
+        assert "resources/LQR.fmu" not in z.namelist()      # case "open loop" removes ctrl
+    assert ssp.default_experiment(out) == (0.0, STOP, STEP)
 
 
 def test_runner_names_a_bad_output(closed_loop, tmp_path):
