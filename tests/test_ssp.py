@@ -165,6 +165,11 @@ def test_archive_holds_the_resolved_parameters(closed_loop, tmp_path):
     assert param("load", "kind") == ("Integer", "1")
     assert param("ctrl", "r_u") == ("Real", "1e-06")
 
+    # valid against the SSP 1.0 XML schema (the copy fmpy ships: fmpy/ssp/schema)
+    from fmpy.ssp.ssd import read_ssd
+    parsed = read_ssd(str(archive), validate=True)          # raises on a schema violation
+    assert parsed.version == "1.0" and len(parsed.system.elements) == 3
+
     conns = root.findall(".//ssd:Connections/ssd:Connection", NS)
     assert len(conns) == len(sc.connections) == 12
     fixed = root.find("ssd:DefaultExperiment//osp:FixedStepAlgorithm", NS)
