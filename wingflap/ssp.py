@@ -6,7 +6,7 @@ System Structure and Parameterization (SSP 1.0) archive: a zip holding
 default experiment) and ``resources/<Model>.fmu``. Other tools can run it; the
 test suite runs it in libcosim (libcosimpy) and compares with ``wingflap run``.
 
-Dialect (what libcosim 0.10's SSP parser reads; also plain SSP 1.0):
+Dialect (what libcosim 0.11's SSP parser reads; also plain SSP 1.0):
 - namespace prefixes ``ssd``, ``ssc``, ``ssv`` (libcosim matches the prefixes
   literally, so they are fixed here), version "1.0";
 - one ``ssd:Component`` per FMU instance, ``source="resources/<file>.fmu"``;
