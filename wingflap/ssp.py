@@ -264,9 +264,9 @@ def write_ssp(system: System, path: Path) -> Path:
 def _samples_function():
     """ctypes binding of cosim_observer_slave_get_real_samples with the real count.
 
-    libcosimpy 0.0.6's wrapper trims its result by counting zero step numbers,
-    which also drops the sample of step 0's slot; this returns what libcosim
-    itself says it copied.
+    libcosimpy 0.0.6's wrapper trims its result to (requested - number of zero
+    step numbers); the genuine step 0 counts as padding there, so the last
+    sample is always lost. This returns what libcosim itself says it copied.
     """
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy._internal import libcosimc
