@@ -43,10 +43,8 @@ from __future__ import annotations
 
 import argparse
 import html
-import json
 import math
 import re
-import shutil
 import sys
 import tempfile
 import time
