@@ -1119,11 +1119,12 @@ def section_comparison(doc: Doc, st: Settings, data: dict, tmp: Path):
         grid_rows.append([law, ", ".join(f"{k:.3f}: {'S' if ok else 'U'} ({_f(s, '+.2f', 'decayed')})"
                                          for k, ok, s in d["grid"])])
     doc.table(["law", "sweep points V/V_F: S stable / U unstable (sigma of the second half, 1/s)"], grid_rows)
-    data["comparison"]["summary"] = _comparison_summary(rows, lin, sw)
+    div = [c["V_m_s"] for c in data["flutter"]["cases"][1]["crossings"] if c["mode"] == "divergence"]
+    data["comparison"]["summary"] = _comparison_summary(rows, lin, sw, min(div) / V_F if div else None)
     doc.p("**Reading.** " + data["comparison"]["summary"])
 
 
-def _comparison_summary(rows, lin, sw) -> str:
+def _comparison_summary(rows, lin, sw, divergence=None) -> str:
     vf = lin["velocity feedback"]["sampled_1ms"]
     lq = lin["LQR"]["sampled_1ms"]
     fix = lin["LQR designed at V_F only"]["sampled_1ms"]
@@ -1133,7 +1134,8 @@ def _comparison_summary(rows, lin, sw) -> str:
                      f"boundary only to {vf:.4f} V_F ({100 * (vf - 1):+.2f} %)")
     if lq is None:
         parts.append("the LQR redesigned at each speed stabilises over the whole scanned range "
-                     "(0.5-2.5 V_F; the model's divergence is at 2.34 V_F for Table 1)")
+                     "(0.5-2.5 V_F" + ("" if divergence is None else
+                                       f"; the open loop's static divergence is at {divergence:.2f} V_F") + ")")
     else:
         parts.append(f"the LQR redesigned at each speed is stable up to {lq:.3f} V_F")
     if fix is not None:
