@@ -188,7 +188,7 @@ static void program_mode(Reader *r)
         case 16: {
             fmi2Integer order = byte(r) % 4;
             fmi2Real x = real(r);
-            fmi2SetRealInputDerivatives(c, &vr, 1, &order, x);
+            fmi2SetRealInputDerivatives(c, &vr, 1, &order, &x);
             break;
         }
         case 17: { fmi2Integer order = byte(r) % 4; fmi2Real x; fmi2GetRealOutputDerivatives(c, &vr, 1, &order, &x); break; }
