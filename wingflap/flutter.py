@@ -470,7 +470,11 @@ def plot(params: Mapping | None = None, path="flutter.png", methods=("eigen", "p
             r = sw.roots[:, i]
             if sw.labels[i].startswith("lag"):
                 continue
-            g = r.real / np.maximum(np.abs(r.imag), 1e-12)
+            # g = Re/Im is the damping of an oscillation only: near-real roots
+            # (divergence, p-k roots collapsing to k -> 0) have none to plot.
+            with np.errstate(divide="ignore", invalid="ignore"):
+                g = r.real / np.abs(r.imag)
+            g[(np.abs(r.imag) < 0.5) | (np.abs(g) > 2)] = np.nan
             ax_g.plot(Vft, g, styles[method], label=f"{sw.labels[i]} ({method})")
             ax_w.plot(Vft, np.abs(r.imag), styles[method], label=f"{sw.labels[i]} ({method})")
             ax_rl.plot(r.real, r.imag, styles[method], label=f"{sw.labels[i]} ({method})")
