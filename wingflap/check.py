@@ -127,7 +127,10 @@ def host_spec(fmu_dir: Path, md, stop_time: float | None = None) -> str:
     lines = [f"library {library}", f"guid {md.guid}",
              f"resources {(fmu_dir / 'resources').as_uri()}",
              f"time {start!r} {stop!r} {step!r}",
-             f"state {int(bool(cs.canGetAndSetFMUstate))} {int(bool(cs.canSerializeFMUstate))}"]
+             f"state {int(bool(cs.canGetAndSetFMUstate))} {int(bool(cs.canSerializeFMUstate))}",
+             # pythonfmu 0.7.0 corrupts the heap in its exit-time finaliser
+             # (docs/controllers.md): end such a host with _Exit()
+             f"quick_exit {int(is_pythonfmu(md))}"]
     for v in md.modelVariables:
         code = _type_code(v)
         if code is None:
@@ -251,7 +254,7 @@ def check_host(fmu: Path, workdir: Path, stop_time: float | None = None) -> Resu
         return Result("host", "fail", f"the C host did not finish in {TIMEOUT_S} s (hang?)")
     lines = p.stdout.strip().splitlines()
     if p.returncode == 0 and lines and lines[-1].startswith("PASS"):
-        recipe = " (pythonfmu preload recipe)" if is_pythonfmu(md) else ""
+        recipe = " (pythonfmu preload recipe, _Exit at the end)" if is_pythonfmu(md) else ""
         return Result("host", "pass", f"C host{recipe}: {len(lines) - 1} checks passed")
     if p.returncode < 0 and lines and lines[-1].startswith("PASS"):
         # Every FMI call passed; the crash is in library teardown at exit

@@ -15,6 +15,7 @@
  *   param     R|I|B VR VALUE                        (set to its start value)
  *   input     R|I|B VR VALUE AMP   (VALUE + AMP sin(7.3 t), t the step's start)
  *   output    R|I|B VR
+ *   quick_exit 0|1     1: end with _Exit() (pythonfmu 0.7.0, see main)
  *
  * What it does (each step prints "ok: ..." or "FAIL: ..."; exit status 0
  * only if nothing failed):
@@ -30,6 +31,7 @@
  * bits.  Log messages of the FMU go to stderr.
  */
 #include <dlfcn.h>
+#include <unistd.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -50,7 +52,7 @@ typedef struct {
 typedef struct {
     char library[4096], guid[256], resources[4096];
     double start, stop, step;
-    int can_get_set, can_serialize;
+    int can_get_set, can_serialize, quick_exit;
     Var params[MAX_VARS], inputs[MAX_VARS], outputs[MAX_VARS];
     int n_params, n_inputs, n_outputs;
 } Spec;
@@ -118,6 +120,7 @@ static int read_spec(const char *path, Spec *s)
         else if (!strcmp(key, "resources")) sscanf(rest, "%4095[^\n]", s->resources);
         else if (!strcmp(key, "time")) sscanf(rest, "%lf %lf %lf", &s->start, &s->stop, &s->step);
         else if (!strcmp(key, "state")) sscanf(rest, "%d %d", &s->can_get_set, &s->can_serialize);
+        else if (!strcmp(key, "quick_exit")) sscanf(rest, "%d", &s->quick_exit);
         else if (!strcmp(key, "param") || !strcmp(key, "input") || !strcmp(key, "output")) {
             int n = sscanf(rest, " %c %u %lf %lf", &type, &vr, &value, &amp);
             Var *list = key[0] == 'p' ? s->params : key[0] == 'i' ? s->inputs : s->outputs;
@@ -333,5 +336,12 @@ int main(int argc, char **argv)
     /* The library stays loaded: a pythonfmu FMU cannot restart its
        interpreter after dlclose, and the process ends here anyway. */
     printf("%s: %d failure(s), %d error message(s) logged\n", failures ? "FAIL" : "PASS", failures, logged_errors);
+    fflush(stdout);
+    fflush(stderr);
+    /* pythonfmu 0.7.0 finalises its interpreter from a library destructor
+       after an exit handler has freed its state (use after free; with scipy
+       loaded the heap then aborts in libgfortran's destructor).  That is
+       after every FMI call, outside the standard: end without destructors. */
+    if (spec.quick_exit) _Exit(failures ? 1 : 0);
     return failures ? 1 : 0;
 }
