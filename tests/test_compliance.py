@@ -69,17 +69,18 @@ def _rewrite_member(src: Path, dst: Path, member: str, edit) -> Path:
 
 
 def test_validation_catches_broken_model_description(fmus, tmp_path):
-    # Two variables with one value reference and an undeclared unit: both
-    # fmpy and VDMCheck2 must object.
+    # Output h demoted to a local: ModelStructure/Outputs no longer matches the
+    # outputs.  Both fmpy and VDMCheck2 must object, and say where.
     def edit(xml: bytes) -> bytes:
         text = xml.decode()
-        assert 'valueReference="1"' in text
-        text = text.replace('valueReference="1"', 'valueReference="0"', 1)
-        return text.encode()
+        i = text.index('name="h"')
+        j = text.index('causality="output"', i)
+        return (text[:j] + 'causality="local"' + text[j + len('causality="output"'):]).encode()
     bad = _rewrite_member(fmus["WingFlap"], tmp_path / "WingFlap.fmu", "modelDescription.xml", edit)
-    assert check.check_validate(bad).status == "fail"
+    fmpy_result = check.check_validate(bad)
+    assert fmpy_result.status == "fail" and "Outputs" in fmpy_result.detail, fmpy_result.detail
     vdm = check.check_vdmcheck(bad)
-    assert vdm.status == "fail", vdm.detail
+    assert vdm.status == "fail" and "validOutputs" in vdm.detail, vdm.detail
 
 
 def test_host_catches_missing_binary(fmus, tmp_path):
