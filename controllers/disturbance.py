@@ -5,6 +5,8 @@ kind 0 none, 1 pulse P_m (1 - tau/t_p)[H(tau) - H(tau - r t_p)], 2 step P_m H(ta
 the gust length L_g; tau = t - t_0 (wingflap.loads). Outputs after a step are the
 values at t + h, right-continuous (the value that holds from t + h on); f_b_dot and
 w_G_dot are the right derivatives, what a master needs for first-order hold.
+The parameters are checked once per change (fmu_common: prepare), the four values
+computed with scalar math (wingflap.loads.load_function) once per time point.
 """
 from fmu_common import WingflapSlave
 
@@ -28,27 +30,32 @@ class Disturbance(WingflapSlave):
         self.parameter("L_g", 25.0, "graded gust length (m); duration L_g / V")
         self.parameter("V", decl.default_parameters()["V"], "flight speed that carries the section through the gust (m/s); set it equal to the plant's V")
         self.parameter("t_0", 0.0, "onset time of the load (s)")
-        for name, i, desc in (("f_b", 0, "pulse load per unit span (N/m, positive down)"),
-                              ("f_b_dot", 1, "right time derivative of f_b (N/(m.s)), for first-order hold"),
-                              ("w_G", 2, "vertical gust velocity (m/s, positive up)"),
-                              ("w_G_dot", 3, "right time derivative of w_G (m/s2), for first-order hold")):
-            self.output(name, lambda i=i: float(self.evaluate()[i]), desc)
+        for name, desc in (("f_b", "pulse load per unit span (N/m, positive down)"),
+                           ("f_b_dot", "right time derivative of f_b (N/(m.s)), for first-order hold"),
+                           ("w_G", "vertical gust velocity (m/s, positive up)"),
+                           ("w_G_dot", "right time derivative of w_G (m/s2), for first-order hold")):
+            self.output(name, desc)
+        self.at = None     # the load as a function of time, built by prepare()
 
-    def evaluate(self):
+    def prepare(self):
+        """Check the parameters and build the scalar load function, once per change."""
         v = self.values
         try:
-            return loads.load(v["kind"], self.time, P_m=v["P_m"], t_p=v["t_p"], r=v["r"],
-                              w_0=v["w_0"], L_g=v["L_g"], V=v["V"], t_0=v["t_0"])
+            self.at = loads.load_function(v["kind"], P_m=v["P_m"], t_p=v["t_p"], r=v["r"],
+                                          w_0=v["w_0"], L_g=v["L_g"], V=v["V"], t_0=v["t_0"])
         except ValueError as e:
             self.fail(str(e))
 
+    def outputs(self) -> tuple:
+        # all four at once, cached until the time (do_step) or a parameter changes
+        return self.at(self.time)
+
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.time = float(start_time)
-
-    def exit_initialization_mode(self):
-        self.guarded(self.evaluate)()
+        self._out = None
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         # Outputs are functions of time: after the step they are the values at t + h.
         self.time = float(current_time) + float(step_size)
+        self._out = None
         return True

@@ -3,7 +3,9 @@
 At fmi2ExitInitializationMode it solves the CARE for the plant parameters it is
 given (every plant parameter, same names, units and defaults as WingFlap.fmu) on
 the 8 aeroelastic states and applies u = -K10 x10 (wingflap.control.lqr_design),
-clipped to +-u_max when u_max > 0 and finite.
+clipped to +-u_max when u_max > 0 and finite. The design is redone only after a
+parameter changed (fmu_common); per step u is a math.fsum of ten products
+(wingflap.control.clipped_command, the same function as control.lqr_command).
 """
 import math
 
@@ -35,20 +37,8 @@ def plant_parameters(slave) -> dict:
     return {v.name: slave.values[v.name] for v in decl.by_causality("parameter")}
 
 
-class DesignCache:
-    """Redesign only when a parameter changed (the design takes ~1 ms)."""
-
-    def __init__(self, designer):
-        self.designer = designer
-        self.key = None
-        self.design = None
-
-    def get(self, params: dict, weights: dict):
-        key = tuple(sorted(params.items())) + tuple(sorted(weights.items()))
-        if key != self.key:
-            self.design = self.designer(params, **weights)
-            self.key = key
-        return self.design
+def weights(slave) -> dict:
+    return {k: slave.values[k] for k in ("q_disp", "q_vel", "q_lag", "r_u")}
 
 
 class LQR(WingflapSlave):
@@ -62,26 +52,23 @@ class LQR(WingflapSlave):
         self.parameter("u_max", 0.0, "hinge moment limit (N.m/m); 0 or inf: unbounded")
         for name in PAPER_INPUTS:
             self.input(name, f"paper state {name} from the plant (Eq. 5)")
-        self.output("u", self.command, "flap hinge moment command (N.m/m, trailing edge down)")
-        self.cache = DesignCache(control.lqr_design)
+        self.output("u", "flap hinge moment command (N.m/m, trailing edge down)")
+        self.K10 = ()          # gain on x[1..10] (Python floats), set by prepare()
+        self.lim = math.inf    # clip level (N.m/m)
 
-    def design(self):
-        params = plant_parameters(self)
-        weights = {k: self.values[k] for k in ("q_disp", "q_vel", "q_lag", "r_u")}
+    def prepare(self):
+        """The CARE design (~1 ms) for the current parameters: once per change."""
         try:
-            return self.cache.get(params, weights)
+            self.lim = control.limit(self.values["u_max"])
+        except ValueError as e:
+            self.fail(str(e))
+        try:
+            design = control.lqr_design(plant_parameters(self), **weights(self))
         except (ValueError, model.ParameterError) as e:
             self.fail(f"LQR design failed: {e}")
+        self.K10 = control.gain_tuple(design.K10)
 
-    def exit_initialization_mode(self):
-        self.guarded(self._check)()
-
-    def _check(self):
-        if not (self.values["u_max"] >= 0):
-            self.fail(f"u_max = {self.values['u_max']} must be >= 0 (0 or inf: unbounded)")
-        self.design()
-
-    def command(self) -> float:
-        self.require_finite(*PAPER_INPUTS)
-        x10 = [self.values[n] for n in PAPER_INPUTS]
-        return control.lqr_command(self.design(), x10, self.values["u_max"])
+    def outputs(self) -> tuple:
+        v = self.values
+        x10 = [v[n] for n in PAPER_INPUTS]
+        return (self.finite_result(control.clipped_command(self.K10, x10, self.lim), PAPER_INPUTS),)

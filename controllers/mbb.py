@@ -4,12 +4,15 @@ s = R^-1 B' P x (= K10 x10, N.m/m) with P from the CARE (design = 0) or the
 Lyapunov equation (design = 1, open loop must be stable), then
 mode 0: u = -u_max sat(s/delta) (delta = 0: pure bang-bang -u_max sgn(s));
 mode 1: u = -u_max sgn(s) outside the dead zone |s| <= delta, else 0.
-|u| <= u_max always (wingflap.control.mbb_command).
+|u| <= u_max always (wingflap.control.mbb_command = check_mbb + mbb_law).
+The design and the parameter checks run once per parameter change (fmu_common).
 """
 from fmu_common import WingflapSlave
-from lqr import PAPER_INPUTS, DesignCache, plant_parameters, register_plant_parameters, register_weights
+from lqr import PAPER_INPUTS, plant_parameters, register_plant_parameters, register_weights, weights
 
 from wingflap import control, model
+
+DESIGNERS = {0: control.lqr_design, 1: control.lyapunov_design}
 
 
 class MBB(WingflapSlave):
@@ -26,35 +29,27 @@ class MBB(WingflapSlave):
         self.integer_parameter("design", 0, "0: P from the Riccati equation; 1: from the Lyapunov equation")
         for name in PAPER_INPUTS:
             self.input(name, f"paper state {name} from the plant (Eq. 5)")
-        self.output("u", self.command, "flap hinge moment command (N.m/m, trailing edge down)")
-        self.caches = {0: DesignCache(control.lqr_design), 1: DesignCache(control.lyapunov_design)}
+        self.output("u", "flap hinge moment command (N.m/m, trailing edge down)")
+        self.K10 = ()
+        self.law = (10.0, 10.0, 0)   # (u_max, delta, mode), checked
 
-    def design(self):
-        d = self.values["design"]
-        if d not in self.caches:
+    def prepare(self):
+        v = self.values
+        d = v["design"]
+        if d not in DESIGNERS:
             self.fail(f"design = {d} must be 0 (Riccati) or 1 (Lyapunov)")
-        weights = {k: self.values[k] for k in ("q_disp", "q_vel", "q_lag", "r_u")}
         try:
-            return self.caches[d].get(plant_parameters(self), weights)
+            control.check_mbb(v["u_max"], v["delta"], v["mode"])
+        except ValueError as e:
+            self.fail(str(e))
+        try:
+            design = DESIGNERS[d](plant_parameters(self), **weights(self))
         except (ValueError, model.ParameterError) as e:
             self.fail(f"MBB design failed: {e}")
+        self.K10 = control.gain_tuple(design.K10)
+        self.law = (float(v["u_max"]), float(v["delta"]), int(v["mode"]))
 
-    def _check(self):
+    def outputs(self) -> tuple:
         v = self.values
-        try:
-            control.mbb_command(0.0, v["u_max"], v["delta"], v["mode"])
-        except ValueError as e:
-            self.fail(str(e))
-        self.design()
-
-    def exit_initialization_mode(self):
-        self.guarded(self._check)()
-
-    def command(self) -> float:
-        self.require_finite(*PAPER_INPUTS)
-        v = self.values
-        s = self.design().switching_signal([v[n] for n in PAPER_INPUTS])
-        try:
-            return control.mbb_command(s, v["u_max"], v["delta"], v["mode"])
-        except ValueError as e:
-            self.fail(str(e))
+        s = self.finite_result(control.dot(self.K10, [v[n] for n in PAPER_INPUTS]), PAPER_INPUTS)
+        return (control.mbb_law(s, *self.law),)

@@ -19,6 +19,11 @@ Public API (stable):
   ``.closed_loop_eigenvalues``.
 - ``lyapunov_design(params=None, ...)`` same fields, P from A^T P + P A = -Q (A stable).
 - ``lqr_command(design, x10, u_max=inf) -> u`` = clip(-K10 x10, -u_max, u_max).
+- ``gain_tuple(K)``, ``dot(K, x)``, ``limit(u_max)``, ``clipped_command(K, x, lim)``: the
+  scalar arithmetic every ``u = -K x`` law uses (Python floats, math.fsum: the
+  correctly rounded sum of the products, the same on every Python and BLAS).
+- ``check_mbb(u_max, delta, mode)`` / ``mbb_law(s, ...)``: ``mbb_command`` in two parts
+  (the FMU checks once, evaluates per step).
 - ``mbb_command(s, u_max, delta, mode) -> u`` modified bang-bang on the switching
   signal s = R^-1 B^T P x = K10 x10 (N.m/m: the unconstrained LQR command):
   mode 0 (``MBB_LINEAR_BAND``): u = -u_max sat(s / delta), delta = 0 -> -u_max sgn(s);
@@ -30,6 +35,8 @@ Public API (stable):
 """
 from __future__ import annotations
 
+import math
+import operator
 from dataclasses import dataclass
 from typing import Mapping
 
@@ -112,8 +119,8 @@ class LQRDesign:
         return np.linalg.eigvals(self.A8 - np.outer(self.B8, self.K8))
 
     def switching_signal(self, x10) -> float:
-        """s = R^-1 B^T P x = K10 x10 (N.m/m) from the paper's vector."""
-        return float(self.K10 @ np.asarray(x10, dtype=float))
+        """s = R^-1 B^T P x = K10 x10 (N.m/m) from the paper's vector (``dot``)."""
+        return dot(gain_tuple(self.K10), [float(v) for v in x10])
 
 
 def paper_weights(q_disp: float, q_vel: float, q_lag: float = 0.0) -> np.ndarray:
@@ -185,17 +192,41 @@ def lyapunov_design(params: Mapping | None = None, q_disp: float = 1.0, q_vel: f
     return _finish(K8, X, Q8, Q10, r_u, P, A8, B8, p, "lyapunov")
 
 
-def _limit(u_max: float) -> float:
-    """0 or inf mean unbounded."""
+def gain_tuple(K) -> tuple:
+    """A gain row as a tuple of Python floats (for ``dot``)."""
+    return tuple(float(k) for k in np.ravel(np.asarray(K, dtype=float)))
+
+
+def dot(K: tuple, x) -> float:
+    """sum_i K_i x_i (Python floats): math.fsum of the rounded products, i.e. the
+    correctly rounded sum; deterministic, unlike numpy's BLAS dot (FMA or not,
+    depending on the machine) or ``sum`` (compensated from Python 3.12 on).
+    A non-finite or overflowing sum gives nan (callers check the result)."""
+    try:
+        return math.fsum(map(operator.mul, K, x))
+    except (ValueError, OverflowError):   # inf - inf, or partials beyond 1.8e308
+        return math.nan
+
+
+def limit(u_max: float) -> float:
+    """The clip level of u_max (N.m/m): 0 or inf mean unbounded (inf)."""
     if not (u_max >= 0):
         raise ValueError(f"u_max = {u_max} must be >= 0 (0 or inf: unbounded)")
-    return np.inf if u_max == 0 else float(u_max)
+    return math.inf if u_max == 0 else float(u_max)
+
+
+def clipped_command(K: tuple, x, lim: float) -> float:
+    """u = clip(-K x, -lim, lim) (N.m/m) with ``dot``; nan stays nan (min/max would
+    silently clip it, so it is passed through for the caller's finiteness check)."""
+    u = -dot(K, x)
+    if u != u:
+        return u
+    return max(-lim, min(lim, u))
 
 
 def lqr_command(design: LQRDesign, x10, u_max: float = np.inf) -> float:
     """u = -K10 x10, clipped to [-u_max, u_max] (u_max 0 or inf: no clipping)."""
-    lim = _limit(u_max)
-    return float(np.clip(-design.switching_signal(x10), -lim, lim))
+    return clipped_command(gain_tuple(design.K10), [float(v) for v in x10], limit(u_max))
 
 
 MBB_LINEAR_BAND = 0
@@ -211,17 +242,32 @@ def mbb_command(s: float, u_max: float, delta: float = 0.0, mode: int = MBB_LINE
     mode 1: u = -u_max sgn(s) for |s| > delta, 0 inside the dead zone.
     |u| <= u_max always.
     """
-    if not (np.isfinite(u_max) and u_max > 0):
+    check_mbb(u_max, delta, mode)
+    return mbb_law(float(s), float(u_max), float(delta), mode)
+
+
+def check_mbb(u_max: float, delta: float, mode: int) -> None:
+    """Raise ValueError naming the bad MBB parameter."""
+    if not (math.isfinite(u_max) and u_max > 0):
         raise ValueError(f"MBB u_max = {u_max} must be finite and > 0")
-    if not (np.isfinite(delta) and delta >= 0):
+    if not (math.isfinite(delta) and delta >= 0):
         raise ValueError(f"MBB delta = {delta} must be finite and >= 0")
+    if mode not in (MBB_LINEAR_BAND, MBB_DEAD_ZONE):
+        raise ValueError(f"MBB mode = {mode} must be 0 (linear band) or 1 (dead zone)")
+
+
+def _sign(s: float) -> float:
+    """sgn(s) with sgn(+-0) = +0 (as np.sign; nan -> nan)."""
+    return 1.0 if s > 0 else -1.0 if s < 0 else s * 0.0 + 0.0
+
+
+def mbb_law(s: float, u_max: float, delta: float, mode: int) -> float:
+    """``mbb_command`` for checked parameters (Python floats, no checks)."""
     if mode == MBB_LINEAR_BAND:
         if delta == 0:
-            return float(-u_max * np.sign(s))
-        return float(-u_max * np.clip(s / delta, -1.0, 1.0))
-    if mode == MBB_DEAD_ZONE:
-        return float(-u_max * np.sign(s)) if abs(s) > delta else 0.0
-    raise ValueError(f"MBB mode = {mode} must be 0 (linear band) or 1 (dead zone)")
+            return -u_max * _sign(s)
+        return -u_max * max(-1.0, min(1.0, s / delta))
+    return -u_max * _sign(s) if abs(s) > delta else 0.0
 
 
 # --------------------------------------------------------------- fuzzy control

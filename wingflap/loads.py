@@ -25,8 +25,14 @@ Public API (stable):
 - ``*_rate`` companions: the right derivative (N/(m s), m/s^2).
 - ``load(kind, t, **parameters) -> (f_b, f_b_dot, w_G, w_G_dot)``: one dispatcher for
   ``kind`` in KINDS (0 none, 1 pulse, 2 step, 3 sharp-edged gust, 4 graded gust).
+- ``load_function(kind, **parameters) -> f``: the same load, parameters checked once,
+  ``f(t)`` a tuple of four Python floats for one time (scalar math, no numpy), equal
+  to ``load`` bit for bit (same operations in the same order; tested). The
+  Disturbance FMU evaluates this once per communication point.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -152,3 +158,50 @@ def load(kind: int, t, P_m: float = 0.0, t_p: float = 1.0, r: float = 1.0,
         t_g = gust_duration(L_g, V)
         return zero, zero, graded_gust(t, w_0, t_g, t_0), graded_gust_rate(t, w_0, t_g, t_0)
     raise ValueError(f"disturbance kind = {kind} is not one of {sorted(KINDS)} ({KINDS})")
+
+
+def check_load(kind: int, P_m: float = 0.0, t_p: float = 1.0, r: float = 1.0,
+               w_0: float = 0.0, L_g: float = 1.0, V: float = 1.0, t_0: float = 0.0) -> None:
+    """The checks of ``load`` (ValueError naming the bad parameter), without a time."""
+    load(kind, 0.0, P_m=P_m, t_p=t_p, r=r, w_0=w_0, L_g=L_g, V=V, t_0=t_0)
+
+
+def load_function(kind: int, P_m: float = 0.0, t_p: float = 1.0, r: float = 1.0,
+                  w_0: float = 0.0, L_g: float = 1.0, V: float = 1.0, t_0: float = 0.0):
+    """f(t) -> (f_b, f_b_dot, w_G, w_G_dot) (Python floats) for one time t (s).
+
+    Parameters as for ``load``, checked here once. Each branch repeats the
+    vectorised formula's operations in its order, so that f(t) == load(kind, t)
+    exactly (window factors 1 or 0 give the same bits as the products by them).
+    """
+    check_load(kind, P_m, t_p, r, w_0, L_g, V, t_0)
+    P_m, t_p, r, w_0, t_0 = float(P_m), float(t_p), float(r), float(w_0), float(t_0)
+    zero = (0.0, 0.0, 0.0, 0.0)
+    lo = -TIME_TOL
+    if kind == KIND_NONE:
+        return lambda t: zero
+    if kind == KIND_PULSE:
+        hi = r * t_p - TIME_TOL
+        rate = -(P_m / t_p) + 0.0
+
+        def pulse_at(t):
+            tau = t - t_0
+            if lo <= tau < hi:
+                return (P_m * (1.0 - tau / t_p) + 0.0, rate, 0.0, 0.0)
+            return zero
+        return pulse_at
+    if kind == KIND_STEP:
+        return lambda t: (P_m * 1.0, 0.0, 0.0, 0.0) if t - t_0 >= lo else (P_m * 0.0, 0.0, 0.0, 0.0)
+    if kind == KIND_SHARP_GUST:
+        return lambda t: (0.0, 0.0, w_0 * 1.0, 0.0) if t - t_0 >= lo else (0.0, 0.0, w_0 * 0.0, 0.0)
+    t_g = gust_duration(L_g, V)
+    hi = t_g - TIME_TOL
+    amp, slope, omega = 0.5 * w_0, np.pi * w_0 / t_g, 2 * np.pi
+
+    def graded_at(t):
+        tau = t - t_0
+        if lo <= tau < hi:
+            arg = omega * tau / t_g
+            return (0.0, 0.0, amp * (1.0 - math.cos(arg)) + 0.0, slope * math.sin(arg) + 0.0)
+        return zero
+    return graded_at
