@@ -254,10 +254,14 @@ def check_folder(folder: Path, fmu: Path | None = None) -> list:
     RelTol of the reference (relative to the output's range, at least 1e-300)
     and fmpy's cross-check band criterion.
     """
+    import warnings
+
     from fmpy import read_model_description
-    from fmpy.cross_check import validate_result
-    from fmpy.cross_check.validate_vendor_repo import read_csv as fmpy_read_csv
-    from fmpy.cross_check.validate_vendor_repo import validate_test_fmu
+    with warnings.catch_warnings():  # fmpy 0.3.32 uses scipy's deprecated ndimage.filters
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from fmpy.cross_check import validate_result
+        from fmpy.cross_check.validate_vendor_repo import read_csv as fmpy_read_csv
+        from fmpy.cross_check.validate_vendor_repo import validate_test_fmu
 
     folder = Path(folder)
     fmu = Path(fmu) if fmu else None
@@ -301,7 +305,9 @@ def check_folder(folder: Path, fmu: Path | None = None) -> list:
     fmpy_res = fmpy_ref.copy()
     for j, name in enumerate(fmpy_ref.dtype.names):
         fmpy_res[name] = fresh[:, j]
-    band = validate_result(fmpy_res, fmpy_ref, opt["StartTime"], opt["StopTime"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        band = validate_result(fmpy_res, fmpy_ref, opt["StartTime"], opt["StopTime"])
     if band:
         problems.append(f"fmpy cross-check band: {band}")
     return problems
