@@ -14,7 +14,8 @@ as a failure unless the check was named with ``--skip``):
               process, then two instances at once.  pythonfmu FMUs run with
               the preload recipe (libpython, PYTHONHOME, PYTHONPATH).
   cosim       libcosimpy (libcosim, FMI Library based): load, a few steps
-  crosscheck  with --cross-check DIR only: DIR/<Model>/ (written by
+  crosscheck  with --cross-check DIR only: the FMU's cross-check folder
+              DIR/fmus/2.0/cs/linux64/<tool>/<version>/<Model>/ (written by
               ``build_fmu.py --cross-check DIR``) agrees with a fresh run
 
 Exit status: 0 all passed, 1 some check failed or was skipped, 2 bad usage.
@@ -243,9 +244,14 @@ def check_host(fmu: Path, workdir: Path, stop_time: float | None = None) -> Resu
             z.extractall(unpacked)
         spec = workdir / f"{Path(fmu).stem}.spec"
         spec.write_text(host_spec(unpacked, md, stop_time))
-        binary = build_host(workdir)
         env = python_preload_env() if is_pythonfmu(md) else dict(os.environ)
     except (OSError, ValueError, RuntimeError, zipfile.BadZipFile) as e:
+        return Result("host", "fail", str(e))
+    try:
+        binary = build_host(workdir)
+    except FileNotFoundError as e:  # no cc, or not a repository checkout
+        return Result("host", "skipped", str(e))
+    except RuntimeError as e:
         return Result("host", "fail", str(e))
     try:
         p = subprocess.run([str(binary), str(spec)], capture_output=True, text=True,
@@ -383,8 +389,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip", action="append", default=[], metavar="NAME", choices=CHECKS,
                     help="do not run check NAME (repeatable): " + ", ".join(CHECKS))
     ap.add_argument("--cross-check", type=Path, metavar="DIR", default=None,
-                    help="also compare DIR/<Model>/ (from build_fmu.py --cross-check DIR) with a fresh "
-                         "run; with no FMU given, check every DIR/<Model>/<Model>.fmu")
+                    help="also compare each FMU's cross-check folder under DIR (from build_fmu.py "
+                         "--cross-check DIR) with a fresh run; with no FMU given, check every FMU "
+                         "found under DIR")
     ap.add_argument("--vdmcheck-jar", default=None, metavar="JAR",
                     help="VDMCheck2 jar (default: $VDMCHECK_JAR, the cache, or fetched with mvn)")
     args = ap.parse_args(argv)
