@@ -5,7 +5,8 @@ Layout (the FMI cross-check repository's rules, co-simulation, linux64):
 
     DIR/fmus/2.0/cs/linux64/wingflap/<version>/<Model>/
         <Model>.fmu        the FMU itself
-        <Model>_ref.opt    StartTime, StopTime, StepSize (communication step), RelTol
+        <Model>_ref.opt    StartTime, StopTime, StepSize (communication step), RelTol,
+                           OutputIntervalLength (row spacing of _ref.csv)
         <Model>_in.csv     input signals (only if the FMU has inputs)
         <Model>_ref.csv    reference outputs
         README.md          how the reference was made
@@ -182,7 +183,11 @@ def read_csv(path: Path):
 
 
 def write_opt(path: Path, opt: dict) -> None:
-    path.write_text("".join(f"{k}, {opt[k]!r}\n" for k in ("StartTime", "StopTime", "StepSize", "RelTol")))
+    """_ref.opt: the rules' four required lines and the optional
+    OutputIntervalLength (the reference's row spacing, s)."""
+    lines = [f"{k}, {opt[k]!r}" for k in ("StartTime", "StopTime", "StepSize", "RelTol")]
+    lines.append(f"OutputIntervalLength, {stride(opt) * opt['StepSize']!r}")
+    path.write_text("\n".join(lines) + "\n")
 
 
 def read_opt(path: Path) -> dict:
