@@ -51,8 +51,8 @@ def bad_value(name: str, label: str):
     v = next(x for x in PARAMETERS if x.name == name)
     if v.type == "Integer":
         return int(label)
-    if label == "negative":
-        return -abs(v.start) if v.start else -1.0
+    if label == "negative":  # twice the default, sign flipped: never the default itself
+        return -2 * abs(v.start) if v.start else -1.0
     return BAD_REALS[label]
 
 
