@@ -858,7 +858,7 @@ FMI2_Export fmi2Status fmi2CancelStep(fmi2Component c)
 
 FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
-    BEGIN("fmi2GetStatus", GETTABLE);
+    BEGIN("fmi2GetStatus", ST_STEP | ST_TERMINATED);
     if (!value) return fail(inst, "fmi2GetStatus: value is NULL");
     if (s != fmi2DoStepStatus)
         return fail(inst, "fmi2GetStatus: status kind %d not available (only fmi2DoStepStatus)", (int)s);
@@ -868,7 +868,7 @@ FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fm
 
 FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
-    BEGIN("fmi2GetRealStatus", GETTABLE);
+    BEGIN("fmi2GetRealStatus", ST_STEP | ST_TERMINATED);
     if (!value) return fail(inst, "fmi2GetRealStatus: value is NULL");
     if (s != fmi2LastSuccessfulTime)
         return fail(inst, "fmi2GetRealStatus: status kind %d not available (only fmi2LastSuccessfulTime)", (int)s);
@@ -878,7 +878,7 @@ FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s
 
 FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
 {
-    BEGIN("fmi2GetIntegerStatus", GETTABLE);
+    BEGIN("fmi2GetIntegerStatus", ST_STEP | ST_TERMINATED);
     (void)value;
     return fail(inst, "fmi2GetIntegerStatus: status kind %d not available (FMI 2.0 defines no integer status)",
                 (int)s);
@@ -886,7 +886,7 @@ FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKin
 
 FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
-    BEGIN("fmi2GetBooleanStatus", GETTABLE);
+    BEGIN("fmi2GetBooleanStatus", ST_STEP | ST_TERMINATED);
     if (!value) return fail(inst, "fmi2GetBooleanStatus: value is NULL");
     if (s != fmi2Terminated)
         return fail(inst, "fmi2GetBooleanStatus: status kind %d not available (only fmi2Terminated)", (int)s);
@@ -896,7 +896,7 @@ FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKin
 
 FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
-    BEGIN("fmi2GetStringStatus", GETTABLE);
+    BEGIN("fmi2GetStringStatus", ST_STEP | ST_TERMINATED);
     (void)value;
     return fail(inst, "fmi2GetStringStatus: status kind %d not available (no asynchronous step is ever pending)",
                 (int)s);
