@@ -22,6 +22,7 @@ no more than it must.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -37,6 +38,31 @@ DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size
 
 class FmuError(ValueError):
     """A refused input or parameter; the message names it and is already logged."""
+
+
+def _keep_alive_after_fatal(slave, exc: BaseException):
+    """Compensate pythonfmu 0.7.0's double release after a Python exception.
+
+    Its C++ handle_py_exception calls cleanPyObject(), which Py_XDECREFs the slave
+    instance, its class and its log queue without clearing the pointers; the
+    instance's destructor (fmi2FreeInstance) calls cleanPyObject() again. Every
+    exception that reaches the C layer thus drops one reference too many of each:
+    the heap is corrupted later, when the garbage collector meets those objects
+    (measured: pytest of tests/test_controllers.py died at a later collection or
+    at exit, "corrupted double-linked list" / SIGSEGV, in 4 runs of 5). One extra
+    reference per escaping exception restores the count (counted once per
+    exception object; the instance then lives until process exit).
+    """
+    if getattr(exc, "_wingflap_refs_kept", False):
+        return
+    try:
+        exc._wingflap_refs_kept = True
+    except AttributeError:   # exceptions without a __dict__: count them anyway
+        pass
+    incref = ctypes.pythonapi.Py_IncRef
+    incref.argtypes = [ctypes.py_object]
+    for obj in (slave, type(slave), slave.log_queue):
+        incref(obj)
 
 
 class WingflapSlave(Fmi2Slave):
@@ -66,6 +92,7 @@ class WingflapSlave(Fmi2Slave):
         self._n_out = 0
         self._input_vr: dict = {}    # value reference -> name, Real inputs
         self._real_get: dict = {}    # value reference -> getter, every Real
+        self._law = None             # guarded(self.outputs), built once
 
     # -- registration -----------------------------------------------------
     def _register(self, var, name):
@@ -143,7 +170,10 @@ class WingflapSlave(Fmi2Slave):
     def _evaluate(self):
         if not self.prepared:
             self.ensure_prepared()
-        self._out = out = self.guarded(self.outputs)()
+        law = self._law
+        if law is None:
+            law = self._law = self.guarded(self.outputs)
+        self._out = out = law()
         return out
 
     # -- FMI calls on the per-step path --------------------------------------
@@ -181,7 +211,9 @@ class WingflapSlave(Fmi2Slave):
     def fail(self, message: str):
         """Log ``message`` (category logStatusError) and abort the FMI call."""
         self.log(f"{self.__class__.__name__} {self.instance_name}: {message}", Fmi2Status.error)
-        raise FmuError(message)
+        e = FmuError(message)
+        _keep_alive_after_fatal(self, e)
+        raise e
 
     def guarded(self, fn):
         """fn, with any unexpected exception logged before it aborts the FMI call."""
@@ -193,6 +225,7 @@ class WingflapSlave(Fmi2Slave):
             except Exception as e:  # noqa: BLE001 -- every failure must reach the log
                 self.log(f"{self.__class__.__name__} {self.instance_name}: "
                          f"{type(e).__name__}: {e}", Fmi2Status.error)
+                _keep_alive_after_fatal(self, e)
                 raise
         return call
 

@@ -8,6 +8,7 @@ parameter changed (fmu_common); per step u is a math.fsum of ten products
 (wingflap.control.clipped_command, the same function as control.lqr_command).
 """
 import math
+import operator
 
 from fmu_common import WingflapSlave
 
@@ -15,6 +16,7 @@ from wingflap import control, model
 from wingflap import variables as decl
 
 PAPER_INPUTS = [f"x[{k}]" for k in range(1, 11)]
+read_paper_state = operator.itemgetter(*PAPER_INPUTS)   # values -> (x[1], ..., x[10])
 
 
 def register_plant_parameters(slave):
@@ -69,6 +71,5 @@ class LQR(WingflapSlave):
         self.K10 = control.gain_tuple(design.K10)
 
     def outputs(self) -> tuple:
-        v = self.values
-        x10 = [v[n] for n in PAPER_INPUTS]
+        x10 = read_paper_state(self.values)
         return (self.finite_result(control.clipped_command(self.K10, x10, self.lim), PAPER_INPUTS),)

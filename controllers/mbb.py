@@ -8,7 +8,8 @@ mode 1: u = -u_max sgn(s) outside the dead zone |s| <= delta, else 0.
 The design and the parameter checks run once per parameter change (fmu_common).
 """
 from fmu_common import WingflapSlave
-from lqr import PAPER_INPUTS, plant_parameters, register_plant_parameters, register_weights, weights
+from lqr import (PAPER_INPUTS, plant_parameters, read_paper_state, register_plant_parameters,
+                 register_weights, weights)
 
 from wingflap import control, model
 
@@ -50,6 +51,5 @@ class MBB(WingflapSlave):
         self.law = (float(v["u_max"]), float(v["delta"]), int(v["mode"]))
 
     def outputs(self) -> tuple:
-        v = self.values
-        s = self.finite_result(control.dot(self.K10, [v[n] for n in PAPER_INPUTS]), PAPER_INPUTS)
+        s = self.finite_result(control.dot(self.K10, read_paper_state(self.values)), PAPER_INPUTS)
         return (control.mbb_law(s, *self.law),)

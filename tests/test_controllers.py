@@ -437,3 +437,110 @@ def test_flc_closed_loop_bounded_and_damping(dist, plant_fmu, v_flutter):
     # a smaller effective gain (saturation); the open loop is neutral here.
     assert 0.5 * linear_rate < measured < 1.1 * linear_rate
     assert abs(control.decay_rate(model.eigenvalues(V=V, **extra))) < 0.02
+
+
+# ------------------------------------------- per-step fast path (issue 6)
+
+_CALLBACKS: list = []
+
+
+def logging_slave(fmu: Path, name: str):
+    """An FMU2Slave with a logger collecting (status, message); returns (slave, vr, messages)."""
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    md = read_model_description(str(fmu))
+    messages = []
+
+    def logger(env, instance, status, category, message):
+        messages.append((status, message.decode()))
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    s.instantiate(loggingOn=True, callbacks=cb)
+    _CALLBACKS.append((cb, logger))     # alive until exit, like the master's loggers
+    return s, {v.name: v.valueReference for v in md.modelVariables}, messages
+
+
+def test_lqr_and_mbb_fmus_equal_the_library_laws_bit_for_bit(dist, v_flutter):
+    """The FMUs evaluate u with the gain fetched once; every u equals the library's
+    law (control.lqr_command / mbb_command on the same design) exactly, and the
+    numpy product -K10 x10 to rounding (fsum vs BLAS)."""
+    V = 1.05 * v_flutter
+    d = control.lqr_design(V=V)
+    rng = np.random.default_rng(7)
+    xs = [rng.normal(size=10) * 10.0 ** rng.uniform(-4, 0) for _ in range(20)] + [np.zeros(10)]
+    for u_max in (0.0, 5.0):
+        f = Fmu(dist / "LQR.fmu", f"lqr_bits{u_max}", {"V": V, "u_max": u_max})
+        for x in xs:
+            f.slave.setReal([f.vr[n] for n in PAPER], list(x))
+            u = f.get(["u"])[0]
+            assert u == control.lqr_command(d, x, u_max)
+            if u_max == 0.0:
+                assert u == pytest.approx(-d.K10 @ x, rel=1e-13, abs=1e-13 * np.abs(d.K10) @ np.abs(x))
+            else:
+                assert abs(u) <= u_max
+        f.close()
+    for mode in (0, 1):
+        g = Fmu(dist / "MBB.fmu", f"mbb_bits{mode}", {"V": V, "u_max": 3.0, "delta": 2.0, "mode": mode})
+        for x in xs:
+            g.slave.setReal([g.vr[n] for n in PAPER], list(x))
+            assert g.get(["u"])[0] == control.mbb_command(d.switching_signal(x), 3.0, 2.0, mode)
+        g.close()
+
+
+def test_parameter_change_after_initialisation_redesigns(dist, v_flutter):
+    """The design is cached; a parameter set after initialisation (seen by its
+    setter) gives the new design's u, setting the old value back the old u."""
+    f = Fmu(dist / "LQR.fmu", "lqr_redesign", {"V": 1.05 * v_flutter})
+    x = list(np.linspace(-0.01, 0.02, 10))
+    f.slave.setReal([f.vr[n] for n in PAPER], x)
+    u1 = f.get(["u"])[0]
+    f.set("V", 0.9 * v_flutter)
+    u2 = f.get(["u"])[0]
+    assert u2 == control.lqr_command(control.lqr_design(V=0.9 * v_flutter), x)
+    assert u2 != u1
+    f.set("V", 1.05 * v_flutter)
+    assert f.get(["u"])[0] == u1
+    f.close()
+
+
+def test_tunable_velocity_gains_and_a_state_restore_with_other_gains(dist):
+    f = Fmu(dist / "VelocityFeedback.fmu", "vf_tune", {"g_h": 2.0, "g_alpha": 3.0})
+    f.slave.setReal([f.vr["h_dot"], f.vr["alpha_dot"]], [0.5, -0.25])
+    assert f.get(["u"])[0] == -(2.0 * 0.5 + 3.0 * -0.25)
+    state = f.slave.getFMUstate()
+    f.set("g_alpha", 7.0)                                 # tunable: takes effect at once
+    assert f.get(["u"])[0] == -(2.0 * 0.5 + 7.0 * -0.25)
+    f.slave.setFMUstate(state)                            # the gains come back with the state
+    assert f.get(["u"])[0] == -(2.0 * 0.5 + 3.0 * -0.25)
+    f.slave.freeFMUstate(state)
+    f.close()
+    g = Fmu(dist / "FLC.fmu", "flc_tune", {})
+    g.slave.setReal([g.vr["h_dot"], g.vr["alpha_dot"]], [0.5, 1.0])
+    assert g.get(["u"])[0] == pytest.approx(float(control.flc_command(0.5, 1.0, 0.2, 0.2, 20.0)), rel=1e-15)
+    g.set("sc3", 10.0)
+    assert g.get(["u"])[0] == pytest.approx(float(control.flc_command(0.5, 1.0, 0.2, 0.2, 10.0)), rel=1e-15)
+    g.close()
+
+
+@pytest.mark.parametrize("name, bad, match", [
+    ("LQR", "x[3]", "x[3] = nan is not finite"),
+    ("VelocityFeedback", "alpha_dot", "alpha_dot = inf is not finite"),
+    ("VelocityFeedback", "g_h", "g_h = nan is not finite"),
+])
+def test_non_finite_input_or_tuned_gain_is_refused_and_named(dist, name, bad, match):
+    """Finiteness is checked on the result only; a failure still names the culprit."""
+    s, vr, messages = logging_slave(dist / f"{name}.fmu", f"nonfinite_{bad}")
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    s.setReal([vr[bad]], [float(match.split(" = ")[1].split()[0])])
+    with pytest.raises(Exception, match="fmi2GetReal failed"):
+        s.getReal([vr["u"]])
+    s.freeInstance()
+    assert any(status == 3 and match in m for status, m in messages), messages

@@ -147,3 +147,43 @@ def test_disturbance_state_survives_a_restore(dist):
     assert s.getReal([vr["f_b"]])[0] == a == pytest.approx(10.0 * (1 - 0.002 / 0.005))
     s.freeFMUstate(state)
     s.freeInstance()
+
+
+@pytest.mark.parametrize("params", [
+    dict(kind=0),
+    dict(kind=1, P_m=150.0, t_p=0.02, r=1.0, t_0=0.005),
+    dict(kind=1, P_m=1.7, t_p=0.013, r=1.37, t_0=0.0031),
+    dict(kind=1, P_m=-80.0, t_p=0.02, r=2.0),
+    dict(kind=2, P_m=-60.0, t_0=0.01),
+    dict(kind=3, w_0=2.0, t_0=0.01),
+    dict(kind=4, w_0=3.0, L_g=3.0, V=100.0, t_0=0.005),
+])
+def test_scalar_load_function_equals_the_vectorised_load_bit_for_bit(params):
+    """loads.load_function (what the FMU evaluates, plain floats) against loads.load
+    (numpy) at communication points, accumulated times, times within TIME_TOL of
+    the jumps and random times: every bit equal, the sign of zeros included."""
+    kind = params["kind"]
+    p = {k: v for k, v in params.items() if k != "kind"}
+    t0 = p.get("t_0", 0.0)
+    ends = [t0, t0 + p.get("r", 1.0) * p.get("t_p", 1.0), t0 + p.get("L_g", 1.0) / p.get("V", 1.0)]
+    near = [e + d for e in ends for d in (-2e-9, -1e-9, -5e-10, 0.0, 5e-10, 2e-9)]
+    t = np.concatenate([np.arange(0, 0.1, 1e-3), np.cumsum(np.full(100, 1e-3)), near,
+                        np.random.default_rng(kind).uniform(-0.01, 0.1, 500)])
+    f = loads.load_function(kind, **p)
+    got = np.array([f(float(x)) for x in t])
+    want = np.array(loads.load(kind, t, **p)).T
+    assert np.array_equal(got.view(np.int64), want.view(np.int64))
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(kind=1, t_p=0.0), "t_p"), (dict(kind=1, r=2.5), "r = 2.5"),
+    (dict(kind=4, L_g=-1.0), "L_g"), (dict(kind=4, V=0.0), "V"), (dict(kind=9), "kind = 9"),
+    (dict(kind=2, P_m=np.nan), "P_m"), (dict(kind=3, t_0=np.inf), "t_0")])
+def test_scalar_load_function_checks_its_parameters_once(bad, match):
+    with pytest.raises(ValueError, match=match):
+        loads.load_function(**{"kind": 1, **bad})
+
+
+def test_disturbance_fmu_refuses_a_bad_parameter_at_initialisation(dist):
+    with pytest.raises(Exception, match="fmi2ExitInitializationMode failed"):
+        disturbance(dist, dict(kind=1, t_p=-1.0))
