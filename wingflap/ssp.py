@@ -32,10 +32,11 @@ import ctypes
 import math
 import os
 import sys
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from .results import atomic_path
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -241,21 +242,12 @@ def write_ssp(system: System, path: Path) -> Path:
         if arc in sources and sources[arc] != fmu.resolve():
             raise SspError(f"two different FMUs named {fmu.name}: {sources[arc]} and {fmu}")
         sources[arc] = fmu.resolve()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
+    with atomic_path(path) as tmp:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("SystemStructure.ssd", xml)
             for arc, src in sources.items():
                 # FMUs are zips already: store them, deflating again gains nothing.
                 z.write(src, arc, compress_type=zipfile.ZIP_STORED)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
     return path
 
 
