@@ -454,8 +454,12 @@ def flutter_speed(params: Mapping | None = None, method: str = "eigen",
 # ------------------------------------------------------------------- plotting
 
 def plot(params: Mapping | None = None, path="flutter.png", methods=("eigen", "pk"),
-         vmin=None, vmax=None, n: int = 80) -> str:
-    """Write a V-g, V-omega and root-locus figure (PNG) and return its path."""
+         vmin=None, vmax=None, n: int = 80, marks: Mapping | None = None, dpi: int = 120) -> str:
+    """Write a V-g, V-omega and root-locus figure (PNG) and return its path.
+
+    Eigen solid, p-k dashed, one colour per mode; ``marks`` {label: speed in ft/s}
+    draws vertical reference lines (e.g. the paper's claimed V_F).
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -463,6 +467,7 @@ def plot(params: Mapping | None = None, path="flutter.png", methods=("eigen", "p
     p = _checked(params)
     fig, (ax_g, ax_w, ax_rl) = plt.subplots(1, 3, figsize=(15, 4.8))
     styles = {"eigen": "-", "pk": "--"}
+    colours = {"plunge": "C0", "pitch": "C1", "flap": "C2"}
     for method in methods:
         sw = eigen_sweep(p, vmin, vmax, n) if method == "eigen" else pk_sweep(p, vmin, vmax, n)
         Vft = ft_per_s(sw.speeds)
@@ -475,19 +480,25 @@ def plot(params: Mapping | None = None, path="flutter.png", methods=("eigen", "p
             with np.errstate(divide="ignore", invalid="ignore"):
                 g = r.real / np.abs(r.imag)
             g[(np.abs(r.imag) < 0.5) | (np.abs(g) > 2)] = np.nan
-            ax_g.plot(Vft, g, styles[method], label=f"{sw.labels[i]} ({method})")
-            ax_w.plot(Vft, np.abs(r.imag), styles[method], label=f"{sw.labels[i]} ({method})")
-            ax_rl.plot(r.real, r.imag, styles[method], label=f"{sw.labels[i]} ({method})")
+            kw = dict(ls=styles[method], lw=1.2, color=colours.get(sw.labels[i].split("-")[0]),
+                      label=f"{sw.labels[i]} ({method})")
+            ax_g.plot(Vft, g, **kw)
+            ax_w.plot(Vft, np.abs(r.imag), **kw)
+            ax_rl.plot(r.real, r.imag, **kw)
+    for label, v_ft_s in (marks or {}).items():
+        for ax in (ax_g, ax_w):
+            ax.axvline(v_ft_s, color="grey", ls=":", lw=1)
+        ax_g.text(v_ft_s, ax_g.get_ylim()[0], f" {label}", fontsize=7, color="grey")
     ax_g.axhline(0, color="k", lw=0.5)
-    ax_g.set(xlabel="V (ft/s)", ylabel="g = Re p / Im p", title="V-g")
+    ax_g.set(xlabel="V (ft/s)", ylabel="g = Re p / |Im p|", title="V-g")
     ax_w.set(xlabel="V (ft/s)", ylabel="frequency (rad/s)", title="V-omega")
     ax_rl.axvline(0, color="k", lw=0.5)
-    ax_rl.set(xlabel="Re p (1/s)", ylabel="Im p (rad/s)", title="root locus")
+    ax_rl.set(xlabel="Re p (1/s)", ylabel="Im p (rad/s)", title="root locus (V increasing)")
     for ax in (ax_g, ax_w, ax_rl):
         ax.grid(True, alpha=0.3)
     ax_g.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return str(path)
 

@@ -556,42 +556,10 @@ def flutter_analysis(n: int) -> dict:
 def plot_flutter(path, n: int, vmax_ratio: float = 1.45) -> Path:
     """V-g, V-omega and root locus of Table 1 (eigen: lines, p-k: dashed) up to
     vmax_ratio x V_F (the divergence root, near 2.3 V_F, is left out: its g is infinite)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     p = model.parameters()
     vmax = vmax_ratio * flutter.flutter_speed(p)
     vmin = flutter.default_speed_range(p)[0]
-    fig, (ax_g, ax_w, ax_rl) = plt.subplots(1, 3, figsize=(14, 4.6))
-    colours = {"plunge": "C0", "pitch": "C1", "flap": "C2"}
-    for sw, style in ((flutter.eigen_sweep(p, vmin, vmax, n), "-"), (flutter.pk_sweep(p, vmin, vmax, n), "--")):
-        Vft = ft_per_s(sw.speeds)
-        for i, lab in enumerate(sw.labels):
-            r = sw.roots[:, i]
-            if lab.startswith("lag") or r[0].imag <= 0:
-                continue
-            osc = np.abs(r.imag) > 1e-3
-            g = np.where(osc, r.real / np.where(osc, np.abs(r.imag), 1.0), np.nan)
-            kw = dict(color=colours.get(lab.split("-")[0], "k"), ls=style, lw=1.2,
-                      label=f"{lab} ({sw.method})")
-            ax_g.plot(Vft, g, **kw)
-            ax_w.plot(Vft, np.abs(r.imag), **kw)
-            ax_rl.plot(r.real, r.imag, **kw)
-    for ax in (ax_g, ax_w):
-        ax.axvline(PAPER_V_F_FT_S, color="grey", ls=":", lw=1)
-    ax_g.text(PAPER_V_F_FT_S, ax_g.get_ylim()[0], " paper 457", fontsize=7, color="grey")
-    ax_g.axhline(0, color="k", lw=0.5)
-    ax_g.set(xlabel="V (ft/s)", ylabel="g = Re p / |Im p|", title="V-g (Table 1 as printed)")
-    ax_w.set(xlabel="V (ft/s)", ylabel="frequency (rad/s)", title="V-omega")
-    ax_rl.axvline(0, color="k", lw=0.5)
-    ax_rl.set(xlabel="Re p (1/s)", ylabel="Im p (rad/s)", title="root locus (V increasing)")
-    for ax in (ax_g, ax_w, ax_rl):
-        ax.grid(True, alpha=0.3)
-    ax_g.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    flutter.plot(p, path, vmin=vmin, vmax=vmax, n=n, marks={"paper 457": PAPER_V_F_FT_S}, dpi=100)
     return Path(path)
 
 
