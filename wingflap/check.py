@@ -6,7 +6,7 @@ as a failure unless the check was named with ``--skip``):
   validate    fmpy's validation of modelDescription.xml: no problems
   vdmcheck    VDMCheck2 (INTO-CPS, VDM-SL model of the FMI 2.0 static
               semantics): "No errors found."
-  host        a plain C importer (tests/fuzz/check_host.c, compiled now with
+  host        a plain C importer (wingflap/host/fmi2_host.c, compiled now with
               the system cc): instantiate, set every parameter to its start
               value, initialise, step to the default stop time reading every
               output, get/set and (de)serialise the FMU state where the FMU
@@ -28,20 +28,20 @@ import os
 import shutil
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import time
 import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from . import host
+from .host import is_pythonfmu, python_preload_env  # python_preload_env: also for tests/test_controllers.py
 from .paths import REPO
 
 CHECKS = ("validate", "vdmcheck", "host", "cosim", "crosscheck")
 VDMCHECK_VERSION = "1.1.3"
-HOST_SOURCE = REPO / "tests" / "fuzz" / "check_host.c"
 VDMCHECK_FETCH = REPO / ".ci" / "vdmcheck.sh"
-# Generous: the slowest check (a pythonfmu FMU in the C host, 6 runs to the
+# Generous: the slowest check (a pythonfmu FMU in the C host, 9 runs to the
 # stop time) takes seconds; a hang must end as a failure, not block CI.
 TIMEOUT_S = 300
 
@@ -72,106 +72,27 @@ def model_description(fmu: Path):
     return read_model_description(str(fmu), validate=False)
 
 
-def is_pythonfmu(md) -> bool:
-    return (md.generationTool or "").lower().startswith("pythonfmu")
-
-
-def python_preload_env(base: dict | None = None) -> dict:
-    """Environment under which a C host can run a pythonfmu FMU.
-
-    The FMU's binary embeds CPython but does not link libpython: the host
-    process must provide it (LD_PRELOAD) and tell the interpreter where its
-    standard library (PYTHONHOME) and packages (PYTHONPATH) are.
-    """
-    env = dict(os.environ if base is None else base)
-    libdir = sysconfig.get_config_var("LIBDIR") or ""
-    lib = Path(libdir) / (sysconfig.get_config_var("LDLIBRARY") or "")
-    if lib.suffix != ".so" and not lib.name.endswith(".so.1.0"):
-        raise RuntimeError(f"this Python has no shared libpython ({lib}); "
-                           "a pythonfmu FMU cannot run in a C host")
-    env["LD_PRELOAD"] = " ".join(x for x in (str(lib), env.get("LD_PRELOAD", "")) if x)
-    env["PYTHONHOME"] = sys.base_prefix
-    paths = [p for p in sys.path if p and Path(p).is_dir()]
-    env["PYTHONPATH"] = os.pathsep.join(paths)
-    return env
-
-
-def _type_code(variable) -> str | None:
-    return {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B"}.get(variable.type)
-
-
-def _start(variable) -> float:
-    s = variable.start
-    if s is None:
-        return 0.0
-    if variable.type == "Boolean":
-        return 1.0 if str(s).lower() in ("true", "1") else 0.0
-    return float(s)
-
-
 def host_spec(fmu_dir: Path, md, stop_time: float | None = None) -> str:
-    """The spec file of check_host.c for an unpacked FMU (see that file).
+    """The spec file of the C host (wingflap/host/fmi2_host.c) for an unpacked FMU.
 
-    stop_time: instead of the default experiment's (tests use a short run)."""
-    cs = md.coSimulation
-    if cs is None:
-        raise ValueError("not a co-simulation FMU")
-    library = fmu_dir / "binaries" / "linux64" / f"{cs.modelIdentifier}.so"
-    if not library.is_file():
-        raise FileNotFoundError(f"no linux64 binary {library.relative_to(fmu_dir)}")
-    de = md.defaultExperiment
-    start = float(de.startTime) if de and de.startTime is not None else 0.0
-    stop = float(de.stopTime) if de and de.stopTime is not None else start + 1.0
-    step = float(de.stepSize) if de and de.stepSize is not None else (stop - start) / 1000
-    if stop_time is not None:
-        stop = float(stop_time)
-    lines = [f"library {library}", f"guid {md.guid}",
-             f"resources {(fmu_dir / 'resources').as_uri()}",
-             f"time {start!r} {stop!r} {step!r}",
-             f"state {int(bool(cs.canGetAndSetFMUstate))} {int(bool(cs.canSerializeFMUstate))}",
-             # pythonfmu 0.7.0 corrupts the heap in its exit-time finaliser
-             # (docs/controllers.md): end such a host with _Exit()
-             f"quick_exit {int(is_pythonfmu(md))}"]
-    for v in md.modelVariables:
-        code = _type_code(v)
-        if code is None:
-            continue
-        if v.causality == "parameter" and v.variability in ("fixed", "tunable") and v.start is not None:
-            lines.append(f"param {code} {v.valueReference} {_start(v)!r}")
-        elif v.causality == "input":
-            # Real inputs get a small wiggle around their start (the host adds
-            # amp*sin(7.3 t)) so that a run has non-trivial outputs to compare.
-            amp = 0.01 * max(1.0, abs(_start(v))) if code == "R" else 0.0
-            lines.append(f"input {code} {v.valueReference} {_start(v)!r} {amp!r}")
-        elif v.causality == "output":
-            lines.append(f"output {code} {v.valueReference}")
-    return "\n".join(lines) + "\n"
+    The check's sequence: two rounds in one process (never reloaded), FMU-state
+    round trips as far as claimed, Real inputs wiggled, then one instance alone
+    and two at once.  stop_time: instead of the default experiment's (tests use
+    a short run)."""
+    return host.spec_text(fmu_dir, md, stop=stop_time, state=None, wiggle=True,
+                          rounds=2, instances=1, together=2, reload=False)
 
 
 _host_binary: Path | None = None
 
 
 def build_host(workdir: Path) -> Path:
-    """Compile check_host.c with the system cc (once per process)."""
+    """Compile the C host with the system cc (once per process)."""
     global _host_binary
     if _host_binary and _host_binary.exists():
         return _host_binary
-    if not HOST_SOURCE.is_file():
-        raise FileNotFoundError(f"C host source {HOST_SOURCE} is missing (wingflap check needs "
-                                "the repository checkout)")
-    cc = os.environ.get("CC", "cc")
-    if not shutil.which(cc):
-        raise FileNotFoundError(f"no C compiler {cc!r} on PATH")
-    import fmpy
-    include = Path(fmpy.__file__).parent / "c-code"
-    out = workdir / "check_host"
-    cmd = [cc, "-std=c99", "-D_POSIX_C_SOURCE=200809L", "-O1", "-g", "-Wall", "-Werror",
-           f"-I{include}", str(HOST_SOURCE), "-o", str(out), "-ldl", "-lm"]
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    if p.returncode:
-        raise RuntimeError(f"compiling the C host failed: {' '.join(cmd)}\n{p.stderr}")
-    _host_binary = out
-    return out
+    _host_binary = host.compile_host(workdir, name="check_host")
+    return _host_binary
 
 
 def _tail(text: str, n: int = 25) -> str:
@@ -239,9 +160,7 @@ def check_vdmcheck(fmu: Path, jar: str | None = None) -> Result:
 def check_host(fmu: Path, workdir: Path, stop_time: float | None = None) -> Result:
     try:
         md = model_description(fmu)
-        unpacked = workdir / f"unpacked-{Path(fmu).stem}"
-        with zipfile.ZipFile(fmu) as z:
-            z.extractall(unpacked)
+        unpacked = host.unzip(fmu, workdir / f"unpacked-{Path(fmu).stem}")
         spec = workdir / f"{Path(fmu).stem}.spec"
         spec.write_text(host_spec(unpacked, md, stop_time))
         env = python_preload_env() if is_pythonfmu(md) else dict(os.environ)
@@ -249,30 +168,30 @@ def check_host(fmu: Path, workdir: Path, stop_time: float | None = None) -> Resu
         return Result("host", "fail", str(e))
     try:
         binary = build_host(workdir)
-    except FileNotFoundError as e:  # no cc, or not a repository checkout
+    except FileNotFoundError as e:  # no cc
         return Result("host", "skipped", str(e))
     except RuntimeError as e:
         return Result("host", "fail", str(e))
     try:
-        p = subprocess.run([str(binary), str(spec)], capture_output=True, text=True,
-                           timeout=TIMEOUT_S, env=env)
+        r = host.run_spec(binary, spec, env=env, timeout=TIMEOUT_S)
     except subprocess.TimeoutExpired:
         return Result("host", "fail", f"the C host did not finish in {TIMEOUT_S} s (hang?)")
-    lines = p.stdout.strip().splitlines()
-    if p.returncode == 0 and lines and lines[-1].startswith("PASS"):
+    n = len(r.checks)
+    if r.ok:
         recipe = " (pythonfmu preload recipe, _Exit at the end)" if is_pythonfmu(md) else ""
-        return Result("host", "pass", f"C host{recipe}: {len(lines) - 1} checks passed")
-    if p.returncode < 0 and lines and lines[-1].startswith("PASS"):
+        return Result("host", "pass", f"C host{recipe}: every FMI call succeeded, "
+                                      f"{n} bit-exact comparisons passed")
+    if r.returncode < 0 and r.passed:
         # Every FMI call passed; the crash is in library teardown at exit
         # (seen with pythonfmu: Py_FinalizeEx runs from a static destructor).
-        why = (f"every FMI check passed ({len(lines) - 1}), then the C host died at process exit "
-               f"with signal {-p.returncode} (in library teardown, after fmi2FreeInstance)")
-    elif p.returncode < 0:
-        why = f"the C host died with signal {-p.returncode}"
+        why = (f"every FMI check passed ({n} comparisons), then the C host died at process exit "
+               f"with signal {-r.returncode} (in library teardown, after fmi2FreeInstance)")
+    elif r.returncode < 0:
+        why = f"the C host died with signal {-r.returncode}"
     else:
-        why = f"the C host exit status {p.returncode}"
-    fails = [ln for ln in lines if ln.startswith("FAIL")]
-    return Result("host", "fail", "\n".join([why] + fails[:20] + [_tail(p.stderr, 10)]))
+        why = f"the C host exit status {r.returncode}"
+    last = r.stdout.strip().splitlines()[-1:]   # the host's verdict, or why it could not start
+    return Result("host", "fail", "\n".join([why] + r.failures[:20] + last + [_tail(r.stderr, 10)]))
 
 
 COSIM_CHILD = r"""
