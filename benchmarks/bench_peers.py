@@ -19,7 +19,7 @@ Peers, all in this one process run:
   numpy loop     x+ = (Phi - Gamma0_u K) x + Gamma0_f f_b(t_k): the exactly
                  discretised closed loop (wingflap.model.discretize, the LQR
                  gain of wingflap.control); the floor for a Python loop
-  C host         the plant's fmi2DoStep alone in tests/harness/host.c --bench
+  C host         the plant's fmi2DoStep alone in wingflap/host/fmi2_host.c (bench N)
 
 Usage: python benchmarks/bench_peers.py [--stop 10] [--step 1e-3] [--repeat 3]
        [--profile]   (adds a pyinstrument profile of our master's run, if installed)
@@ -35,10 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests" / "harness"))
-
-from wingflap import build, control, loads, master, model, scenario, ssp  # noqa: E402
+from wingflap import build, control, loads, master, model, scenario, ssp
 
 SHORT = 0.1   # s: the short run whose cost is subtracted (setup and teardown)
 
@@ -185,7 +182,7 @@ def peer_numpy(sc, stop, step, repeat):
 
 
 def peer_c_host(plant_fmu, tmp, steps):
-    import host as harness
+    from wingflap import host as harness
 
     unzipdir = harness.unzip(plant_fmu, tmp / "plant_unzipped")
     exe = harness.compile_host(tmp)

@@ -2,7 +2,7 @@
 
 Prints numbers (not a test). Usage:  python benchmarks/bench_plant.py [--steps N]
 
-- C host (tests/harness/host.c --bench N): N doSteps of a fixed size (step
+- C host (wingflap/host/fmi2_host.c, spec `bench N`): N doSteps of a fixed size (step
   cache hit), N doSteps each followed by reading all 19 outputs, and steps
   whose size changes every time (cache miss: one 16 x 16 matrix exponential).
 - fmpy FMU2Slave.doStep (ctypes): the same fixed-size stepping.
@@ -15,14 +15,11 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests" / "harness"))
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave
 
-import host as harness  # noqa: E402
-from fmpy import read_model_description  # noqa: E402
-from fmpy.fmi2 import FMU2Slave  # noqa: E402
-
-from wingflap import build_plant  # noqa: E402
+from wingflap import build_plant
+from wingflap import host as harness
 
 
 def bench_fmpy(unzipdir: Path, steps: int, h: float = 1e-3) -> dict:

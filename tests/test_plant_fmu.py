@@ -16,7 +16,6 @@ import ctypes
 import math
 import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -29,10 +28,8 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 from wingflap import build_plant, model
+from wingflap import host as harness
 from wingflap import variables as decl
-
-sys.path.insert(0, str(Path(__file__).parent / "harness"))
-import host as harness  # noqa: E402
 
 FT = decl.us_units()["ft"]
 V_FLUTTER = 423.6 * FT          # bending-torsion flutter at Table 1 (physics notes)

@@ -8,7 +8,6 @@ NULL pointers and the raw logger text are visible.
 from __future__ import annotations
 
 import ctypes
-import sys
 from ctypes import POINTER, byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
@@ -19,10 +18,8 @@ from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYP
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2StepFinishedTYPE)
 
 from wingflap import model
+from wingflap import host as harness
 from wingflap import variables as decl
-
-sys.path.insert(0, str(Path(__file__).parent / "harness"))
-import host as harness  # noqa: E402
 
 OK, ERROR = 0, 3
 CS, ME = 1, 0

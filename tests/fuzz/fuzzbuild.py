@@ -15,7 +15,6 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 TARGET = HERE / "fuzz_plant.c"
-CHECK_HOST = HERE / "check_host.c"
 # Debian: `apt-get install clang` brings libFuzzer (libclang-common-*-dev).
 CLANG_CANDIDATES = ("clang", "clang-16", "clang-15", "clang-14")
 
