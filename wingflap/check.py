@@ -176,15 +176,15 @@ def check_host(fmu: Path, workdir: Path, stop_time: float | None = None) -> Resu
         r = host.run_spec(binary, spec, env=env, timeout=TIMEOUT_S)
     except subprocess.TimeoutExpired:
         return Result("host", "fail", f"the C host did not finish in {TIMEOUT_S} s (hang?)")
-    n = len(r.checks)
+    n = sum(line.startswith("ok ") for line in r.stdout.splitlines())
     if r.ok:
         recipe = " (pythonfmu preload recipe, _Exit at the end)" if is_pythonfmu(md) else ""
-        return Result("host", "pass", f"C host{recipe}: every FMI call succeeded, "
-                                      f"{n} bit-exact comparisons passed")
+        return Result("host", "pass", f"C host{recipe}: {n} checks passed "
+                                      f"({len(r.checks)} of them bit-exact comparisons)")
     if r.returncode < 0 and r.passed:
         # Every FMI call passed; the crash is in library teardown at exit
         # (seen with pythonfmu: Py_FinalizeEx runs from a static destructor).
-        why = (f"every FMI check passed ({n} comparisons), then the C host died at process exit "
+        why = (f"every FMI check passed ({n}), then the C host died at process exit "
                f"with signal {-r.returncode} (in library teardown, after fmi2FreeInstance)")
     elif r.returncode < 0:
         why = f"the C host died with signal {-r.returncode}"

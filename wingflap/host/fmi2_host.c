@@ -51,6 +51,9 @@
  * Output (stdout):
  *   Y <round> <instance> <run> <time> <outputs...>  (every K steps, run 0)
  *   ok <name> <detail>  or  FAIL <name> <detail>     one line per comparison
+ *                             (names as in 3-5 above, and together[i])
+ *   ok call[r,i] <detail>     a stage of instance i in round r passed: its FMI
+ *                             calls returned fmi2OK or fmi2Warning
  *   FAIL call[r,i] <detail>   an FMI call returned fmi2Error or worse (the
  *                             round ends there), or an output is not finite
  *   BENCH <name> <ns>         with bench N
@@ -157,6 +160,18 @@ static void call_failed(const char *label, const char *fmt, ...)
     va_end(ap);
     snprintf(name, sizeof name, "call[%s]", label);
     report(0, name, "%s", what);
+}
+
+/* A stage of the sequence passed (its calls returned fmi2OK or fmi2Warning). */
+static void call_passed(const char *label, const char *fmt, ...)
+{
+    char what[1024], name[48];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(what, sizeof what, fmt, ap);
+    va_end(ap);
+    snprintf(name, sizeof name, "call[%s]", label);
+    report(1, name, "%s", what);
 }
 
 /* An FMI call's status: above fmi2Warning is a failure naming the call. */
@@ -400,11 +415,17 @@ static int full_run(Inst *in, int n, int get_state, int print, int round)
     for (int i = 0; i < n; i++) in[i].head = h[i];
     if (get_state)
         for (int i = 0; i < n; i++)
+        {
             if (!call_ok(api.GetFMUstate(in[i].c, &in[i].state), &in[i], "fmi2GetFMUstate(t=%g)",
                          spec.start + mid * spec.step))
                 return 0;
+            call_passed(in[i].label, "fmi2GetFMUstate at t=%g", spec.start + mid * spec.step);
+        }
     if (!run_steps(in, n, mid, steps, h, print, round)) return 0;
     for (int i = 0; i < n; i++) in[i].tail = h[i];
+    for (int i = 0; i < n; i++)
+        call_passed(in[i].label, "%ld steps of %g s to t=%g, %d outputs read after every step",
+                    steps, spec.step, spec.stop, spec.n_outputs);
     return 1;
 }
 
@@ -413,7 +434,7 @@ static int same_outputs(const double *a, const double *b)
     return spec.n_outputs == 0 || memcmp(a, b, spec.n_outputs * sizeof(double)) == 0;
 }
 
-/* Every output finite at the stop time: a silent pass, a named failure. */
+/* Every output finite at the stop time. */
 static void check_finite(const Inst *in)
 {
     for (int k = 0; k < spec.n_outputs; k++)
@@ -421,6 +442,7 @@ static void check_finite(const Inst *in)
             call_failed(in->label, "output %s = %g at the stop time is not finite", spec.outputs[k].name, in->y[k]);
             return;
         }
+    call_passed(in->label, "every output finite at the stop time");
 }
 
 /* Restore the half-way state and run the second half again; then the same
@@ -435,6 +457,7 @@ static int state_checks(Inst *in, int round, int index, const double *ref)
     int ok;
 
     if (!call_ok(api.SetFMUstate(in->c, in->state), in, "fmi2SetFMUstate")) return 0;
+    call_passed(in->label, "fmi2SetFMUstate");
     if (!run_steps(in, 1, mid, steps, &h, 0, round)) return 0;
     snprintf(name, sizeof name, "state-restore[%d,%d]", round, index);
     report(h == in->tail && same_outputs(in->y, ref), name,
@@ -443,6 +466,7 @@ static int state_checks(Inst *in, int round, int index, const double *ref)
         if (!call_ok(api.SerializedFMUstateSize(in->c, in->state, &size), in, "fmi2SerializedFMUstateSize"))
             return 0;
         if (size == 0) { call_failed(in->label, "fmi2SerializedFMUstateSize gave 0 bytes"); return 0; }
+        call_passed(in->label, "fmi2SerializedFMUstateSize = %lu bytes", (unsigned long)size);
         bytes = malloc(size);
         if (!bytes) usage_error("out of memory");
         ok = call_ok(api.SerializeFMUstate(in->c, in->state, bytes, size), in, "fmi2SerializeFMUstate")
@@ -451,7 +475,9 @@ static int state_checks(Inst *in, int round, int index, const double *ref)
         ok = ok && call_ok(api.DeSerializeFMUstate(in->c, bytes, size, &in->state), in, "fmi2DeSerializeFMUstate");
         free(bytes);
         if (!ok) return 0;
+        call_passed(in->label, "fmi2SerializeFMUstate, fmi2FreeFMUstate, fmi2DeSerializeFMUstate");
         if (!call_ok(api.SetFMUstate(in->c, in->state), in, "fmi2SetFMUstate(deserialised)")) return 0;
+        call_passed(in->label, "fmi2SetFMUstate(deserialised)");
         if (!run_steps(in, 1, mid, steps, &h, 0, round)) return 0;
         snprintf(name, sizeof name, "serialize-restore[%d,%d]", round, index);
         report(h == in->tail && same_outputs(in->y, ref), name,
@@ -460,6 +486,7 @@ static int state_checks(Inst *in, int round, int index, const double *ref)
     }
     if (!call_ok(api.FreeFMUstate(in->c, &in->state), in, "fmi2FreeFMUstate")) return 0;
     in->state = NULL;
+    call_passed(in->label, "fmi2FreeFMUstate");
     return 1;
 }
 
@@ -492,6 +519,8 @@ static int one_round(int round)
         snprintf(label, sizeof label, "%d,%d", round, i);
         made = i + 1;
         ok = instantiate(&in[i], label) && initialise(&in[i], 1);
+        if (ok) call_passed(label, "instantiated, %d parameters and %d inputs set, initialised",
+                            spec.n_params, spec.n_inputs);
     }
     ok = ok && full_run(in, n, state, spec.every > 0, round);
     for (int i = 0; i < n && ok; i++) {
@@ -508,16 +537,23 @@ static int one_round(int round)
         }
     }
     for (int i = 0; i < n && ok && state; i++) ok = state_checks(&in[i], round, i, first[i]);
-    for (int i = 0; i < n && ok; i++)
+    for (int i = 0; i < n && ok; i++) {
         ok = call_ok(api.Reset(in[i].c), &in[i], "fmi2Reset") && initialise(&in[i], 1);
+        if (ok) call_passed(in[i].label, "fmi2Reset, initialised again");
+    }
     ok = ok && full_run(in, n, 0, 0, round);
     for (int i = 0; i < n && ok; i++) {
         snprintf(name, sizeof name, "reset-rerun[%d,%d]", round, i);
         report(in[i].head == head[i] && in[i].tail == tail[i] && same_outputs(in[i].y, first[i]), name,
                "run after fmi2Reset reproduces the first run bit-exactly");
     }
-    for (int i = 0; i < n && ok; i++) ok = call_ok(api.Terminate(in[i].c), &in[i], "fmi2Terminate");
+    for (int i = 0; i < n && ok; i++) {
+        ok = call_ok(api.Terminate(in[i].c), &in[i], "fmi2Terminate");
+        if (ok) call_passed(in[i].label, "fmi2Terminate");
+    }
     free_instances(in, made);
+    if (ok)
+        for (int i = 0; i < n; i++) call_passed(in[i].label, "fmi2FreeInstance");
     for (int i = 0; i < n; i++) free(first[i]);
     return ok;
 }
