@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
 import zipfile
 from pathlib import Path
 
@@ -181,3 +182,27 @@ def test_check_command_reads_cross_check_dir(cross_dir, capsys):
     out = capsys.readouterr().out
     assert code == 0, out
     assert out.count("pass     crosscheck") == len(NAMES)
+
+
+@pytest.mark.parametrize("flaw, caught", [
+    ("", {"together[0]", "together[1]"}),                       # instances share a global
+    ("-DBAD_RESET", {"reset-rerun[0,0]", "together[0]", "together[1]"}),
+    ("-DBAD_STATE", {"state-restore[0,0]", "serialize-restore[0,0]", "together[0]", "together[1]"}),
+])
+def test_host_catches_a_broken_fmu(tmp_path, flaw, caught):
+    """The C host's comparisons can fail: a tiny native FMU with one global
+    state for all instances (and, in turn, a reset or state restore that does
+    nothing) fails exactly the comparisons it should, and no others."""
+    from wingflap import host
+    if not shutil.which("cc"):
+        pytest.skip("no C compiler")
+    lib = tmp_path / "Bad.so"
+    src = Path(__file__).parent / "harness" / "broken_fmu.c"
+    subprocess.run(["cc", "-shared", "-fPIC", f"-I{host.fmi_headers()}", *filter(None, [flaw]),
+                    str(src), "-o", str(lib)], check=True)
+    spec = tmp_path / "bad.spec"
+    spec.write_text(f"library {lib}\nguid {{bad}}\nresources {tmp_path.as_uri()}/\ntime 0 1 0.01\n"
+                    "state 1 1\nrounds 1\ntogether 2\ninput R 1 0.5 0.01 u\noutput R 0 x\n")
+    r = host.run_spec(host.compile_host(tmp_path), spec)
+    assert not r.ok and r.returncode == 1, r.stdout
+    assert {name for name, ok in r.checks.items() if not ok} == caught, r.stdout
