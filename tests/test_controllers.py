@@ -198,7 +198,7 @@ def test_loads_and_steps_in_libcosimpy(dist, name):
 
 
 def test_c_host_with_the_python_preload_recipe(dist, tmp_path):
-    """The repo's plain C host (tests/fuzz/check_host.c via wingflap.check) runs the
+    """The repo's plain C host (wingflap/host/fmi2_host.c via wingflap.check) runs the
     LQR FMU (numpy + scipy's LAPACK inside) with LD_PRELOAD=libpython3.11.so,
     PYTHONHOME and PYTHONPATH: instantiate, initialise, step, state round trips,
     reset, two instances. Short run (0.05 s) to keep the test fast."""
@@ -218,13 +218,8 @@ def test_c_host_with_the_python_preload_recipe(dist, tmp_path):
     lines = p.stdout.strip().splitlines()
     assert lines and lines[-1].startswith("PASS"), p.stdout[-2000:] + p.stderr[-2000:]
     assert not [ln for ln in lines if ln.startswith("FAIL")]
-    if p.returncode < 0:
-        # Every FMI call passed; pythonfmu 0.7.0 then finalises its interpreter from a
-        # library destructor after its PyState was freed by an exit handler (valgrind:
-        # invalid read in finalizePythonInterpreter), which corrupts the heap; scipy's
-        # libgfortran aborts in its own destructor. A host that ends with _Exit()
-        # avoids it (docs/controllers.md); check_host.c does not yet.
-        pytest.xfail(f"C host died at process exit (signal {-p.returncode}) after every FMI check passed")
+    # The host ends pythonfmu runs with _Exit (spec line quick_exit 1): pythonfmu
+    # 0.7.0's exit-time interpreter teardown would corrupt the heap (docs/controllers.md).
     assert p.returncode == 0, p.stderr[-500:]
 
 
