@@ -1,20 +1,24 @@
 #!/usr/bin/env bash
 # System tools the tests need beyond the Python packages (idempotent, quick when present):
 #  - clang with libFuzzer (Debian's clang brings libclang-rt-*-dev) for the plant's fuzz target;
+#  - valgrind (memcheck of the C plant in its host), when the image lacks it;
 #  - VDMCheck2 (INTO-CPS FMI 2.0 checker) fetched from Maven Central with mvn, cached.
-# gcc, valgrind, mvn and the JDK come with the machine image.
+# gcc, mvn and the JDK come with the machine image.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-if ! command -v clang >/dev/null 2>&1; then
+missing=()
+command -v clang >/dev/null 2>&1 || missing+=(clang)
+command -v valgrind >/dev/null 2>&1 || missing+=(valgrind)
+if [ ${#missing[@]} -gt 0 ]; then
     if [ "$(id -u)" = 0 ]; then
-        echo "setup-system: installing clang (libFuzzer) from Debian" >&2
+        echo "setup-system: installing ${missing[*]} from Debian" >&2
         apt-get update -qq >&2
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq clang >&2
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >&2
     else
-        echo "setup-system: clang missing and not root: the fuzz test will be skipped" >&2
+        echo "setup-system: ${missing[*]} missing and not root: the tests that need them are skipped" >&2
     fi
 fi
 
-jar=$(bash .ci/vdmcheck.sh)
+jar=$(bash wingflap/host/vdmcheck.sh)
 echo "setup-system: VDMCheck2 at $jar" >&2

@@ -40,7 +40,7 @@ from .paths import REPO
 
 CHECKS = ("validate", "vdmcheck", "host", "cosim", "crosscheck")
 VDMCHECK_VERSION = "1.1.3"
-VDMCHECK_FETCH = REPO / ".ci" / "vdmcheck.sh"
+VDMCHECK_FETCH = Path(__file__).parent / "host" / "vdmcheck.sh"  # package data: works after pip install
 # Generous: the slowest check (a pythonfmu FMU in the C host, 9 runs to the
 # stop time) takes seconds; a hang must end as a failure, not block CI.
 TIMEOUT_S = 300
@@ -115,7 +115,7 @@ def check_validate(fmu: Path) -> Result:
 
 def find_vdmcheck(jar: str | None = None, fetch: bool = True) -> Path:
     """Path of vdmcheck2.jar: given, $VDMCHECK_JAR, the cache, or fetched by
-    .ci/vdmcheck.sh (mvn, Maven Central).  Raises FileNotFoundError saying why."""
+    wingflap/host/vdmcheck.sh (mvn, Maven Central).  Raises FileNotFoundError saying why."""
     jar = jar or os.environ.get("VDMCHECK_JAR")
     if jar:
         if not Path(jar).is_file():

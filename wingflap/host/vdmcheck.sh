@@ -2,7 +2,8 @@
 # Fetch VDMCheck2 (the INTO-CPS VDM-SL checker of FMI 2.0 modelDescription.xml)
 # from Maven Central into a cache folder, once, and print the path of its jar.
 #
-#   jar=$(bash .ci/vdmcheck.sh) && java -jar "$jar" some.fmu
+#   jar=$(bash wingflap/host/vdmcheck.sh) && java -jar "$jar" some.fmu
+# (installed as package data; `wingflap check` runs it itself when no jar is found)
 #
 # The plain vdmcheck2 jar on Maven Central is only the front end: it runs VDMJ
 # on the FMI 2.0 rule model found *beside the jar*. The complete tool is the
