@@ -1,7 +1,7 @@
 """A sweep of 64 speeds three ways: serial, local processes, a Dask LocalCluster.
 
 The sweep: the closed loop plant + LQR + blast (as benchmarks/bench_peers.py)
-at 64 speeds from 0.8 to 1.1 V_F, each run --stop s (default 5 s) at 1 ms,
+at 64 speeds from 0.8 to 1.1 V_F, each run --stop s (default 10 s, the system of bench_peers) at 1 ms,
 through wingflap.sweep.run_variants (the code `wingflap run` uses), nothing
 written to disk. Printed: wall time of each way, speedup over serial and the
 parallel efficiency speedup / workers (target: >= 80 % of linear on this
@@ -12,7 +12,7 @@ The process pool and the Dask workers are spawned fresh by the timed call
 user); the LocalCluster's own start is timed separately. Other load on the
 machine shows in the 1-minute load average printed beside the numbers.
 
-Usage: python benchmarks/bench_sweep.py [--runs 64] [--stop 5] [--workers N]
+Usage: python benchmarks/bench_sweep.py [--runs 64] [--stop 10] [--workers N]
 """
 from __future__ import annotations
 
@@ -82,7 +82,7 @@ def cpu_model() -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=64)
-    ap.add_argument("--stop", type=float, default=5.0, help="s per run (1 ms steps)")
+    ap.add_argument("--stop", type=float, default=10.0, help="s per run (1 ms steps; 10 s: the issue's closed loop)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args(argv)
     from distributed import LocalCluster

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -42,6 +43,23 @@ def _job(args):
     if out is not None:
         master.write_run(res, variant, Path(out), plot=plot, stem=stem)
     return res
+
+
+@contextmanager
+def _single_threaded_blas():
+    """Spawned workers inherit this environment: one BLAS thread each, so that
+    n workers on n cores do not oversubscribe them (OpenBLAS starts a thread per
+    core in every process). A value the user set is kept."""
+    names = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {k: os.environ.get(k) for k in names}
+    for k in names:
+        os.environ.setdefault(k, "1")
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
 
 
 def _progress(total, desc):
@@ -69,7 +87,8 @@ def run_variants(variants: list, out_dir=None, workers: int | None = None,
                     bar.update()
         elif (workers or os.cpu_count() or 1) > 1 and len(jobs) > 1:
             n = min(workers or os.cpu_count() or 1, len(jobs))
-            with ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn")) as ex:
+            with _single_threaded_blas(), \
+                    ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn")) as ex:
                 futures = {ex.submit(_job, j): i for i, j in enumerate(jobs)}
                 for f in as_completed(futures):
                     results[futures[f]] = f.result()
