@@ -8,7 +8,7 @@ w_G_dot are the right derivatives, what a master needs for first-order hold.
 The parameters are checked once per change (fmu_common: prepare), the four values
 computed with scalar math (wingflap.loads.load_function) once per time point.
 """
-from fmu_common import WingflapSlave
+from fmu_common import STEP, WingflapSlave
 
 from wingflap import loads
 from wingflap import variables as decl
@@ -51,10 +51,13 @@ class Disturbance(WingflapSlave):
         return self.at(self.time)
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        super().setup_experiment(start_time, stop_time, tolerance)   # the state guard
         self.time = float(start_time)
         self._out = None
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.fmi_state is not STEP:     # the state guard's one test per step
+            self.refuse_step()
         # Outputs are functions of time: after the step they are the values at t + h.
         self.time = float(current_time) + float(step_size)
         self._out = None

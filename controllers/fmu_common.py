@@ -18,7 +18,20 @@ no more than it must.
   any fmi2SetReal/SetInteger, fmi2DoStep or FMU-state restore drops the cached
   tuple, so direct feedthrough (u from the inputs just set) stays exact.
 - ``set_real``/``get_real`` override pythonfmu's per-variable loops with a
-  dictionary lookup per value (same TypeError for a value reference of another type).
+  dictionary lookup per value.
+
+FMI 2.0 state guard (FMI 2.0.4 section 4.2.4), as far as pythonfmu's Python hooks
+see the calls: ``fmi_state`` is instantiated -> initializationMode (fmi2Enter...)
+-> stepComplete (fmi2Exit...) -> terminated (fmi2Terminate). A call the standard
+forbids in the current state is refused through ``fail`` (logged with status
+fmi2Error naming the function and the state; the host sees fmi2Fatal) and leaves
+the state unchanged. fmi2Reset needs nothing here: pythonfmu 0.7.0 answers it by
+creating a new slave object (measured: parameters are back at their starts), which
+starts in "instantiated". The per-step path pays one attribute test, in do_step:
+fmi2GetReal and fmi2SetReal of inputs stay dictionary lookups because the lookup
+tables are empty in the states where those calls are forbidden (no Real is
+readable before fmi2EnterInitializationMode, no input settable after
+fmi2Terminate), so such calls fall through to the slow path, which refuses them.
 """
 from __future__ import annotations
 
@@ -34,6 +47,17 @@ LICENSE = "MIT"
 VERSION = "0.1.0"
 # The plant's default experiment (wingflap/plant_variables.toml [model]).
 DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=1e-3)
+
+
+# FMI 2.0 co-simulation states the guard tracks (names as in FMI 2.0.4 4.2.4).
+INSTANTIATED = "instantiated"
+INITIALIZATION = "initializationMode"
+STEP = "stepComplete"
+TERMINATED = "terminated"
+# States in which a parameter may be set (FMI 2.0 2.2.7: fixed until the end of
+# initialisation, tunable also between steps; nothing after fmi2Terminate).
+SETTABLE = {"fixed": (INSTANTIATED, INITIALIZATION),
+            "tunable": (INSTANTIATED, INITIALIZATION, STEP)}
 
 
 class FmuError(ValueError):
@@ -90,15 +114,22 @@ class WingflapSlave(Fmi2Slave):
         self.prepared = False        # prepare() must run before the next outputs()
         self._out = None             # cached outputs() tuple, None: stale
         self._n_out = 0
-        self._input_vr: dict = {}    # value reference -> name, Real inputs
-        self._real_get: dict = {}    # value reference -> getter, every Real
+        self.fmi_state = INSTANTIATED
+        self._inputs: dict = {}      # value reference -> name, every Real input
+        self._getters: dict = {}     # value reference -> getter, every Real
+        self._outputs: dict = {}     # value reference -> name, every output
+        # The fast-path tables: filled only in the states where the call is allowed.
+        self._input_vr = self._inputs   # fmi2SetReal of inputs: not after fmi2Terminate
+        self._real_get: dict = {}       # fmi2GetReal: from fmi2EnterInitializationMode on
         self._law = None             # guarded(self.outputs), built once
 
     # -- registration -----------------------------------------------------
     def _register(self, var, name):
         self.register_variable(var)
         if isinstance(var, Real):
-            self._real_get[var.value_reference] = var.getter
+            self._getters[var.value_reference] = var.getter
+        if var.causality == Fmi2Causality.output:
+            self._outputs[var.value_reference] = name
 
     def _real(self, name, start, causality, variability, description, setter):
         self.values[name] = float(start)
@@ -108,8 +139,14 @@ class WingflapSlave(Fmi2Slave):
         self._register(var, name)
         return var
 
-    def _parameter_setter(self, name, cast):
+    def _parameter_setter(self, name, cast, variability="fixed"):
+        function = "fmi2SetInteger" if cast is int else "fmi2SetReal"
+        allowed = SETTABLE[variability]
+
         def setter(v):
+            if self.fmi_state not in allowed:
+                self.fail(f"{function}({name}) is not allowed in state {self.fmi_state}: "
+                          f"{name} is a {variability} parameter (FMI 2.0 section 2.2.7)")
             v = cast(v)
             # A real change only: setting the same value again keeps the design.
             if v != self.values[name]:
@@ -121,7 +158,7 @@ class WingflapSlave(Fmi2Slave):
         var = Fmi2Variability.tunable if tunable else Fmi2Variability.fixed
         self.parameter_names.append(name)
         self._real(name, start, Fmi2Causality.parameter, var, description,
-                   self._parameter_setter(name, float))
+                   self._parameter_setter(name, float, var.name))
 
     def integer_parameter(self, name: str, start: int, description: str):
         self.values[name] = int(start)
@@ -130,14 +167,14 @@ class WingflapSlave(Fmi2Slave):
             name, start=int(start), causality=Fmi2Causality.parameter,
             variability=Fmi2Variability.fixed, description=description,
             getter=lambda name=name: self.values[name],
-            setter=self._parameter_setter(name, int)))
+            setter=self._parameter_setter(name, int, "fixed")))
 
     def input(self, name: str, description: str, start: float = 0.0):
         def setter(v, name=name):
             self.values[name] = float(v)
         var = self._real(name, start, Fmi2Causality.input, Fmi2Variability.continuous,
                          description, setter)
-        self._input_vr[var.value_reference] = name
+        self._inputs[var.value_reference] = name
 
     def output(self, name: str, description: str):
         """Output number i (registration order) of ``outputs()``, computed once per
@@ -183,29 +220,113 @@ class WingflapSlave(Fmi2Slave):
         vals = self.values
         for vr, value in zip(vrs, values):
             name = inputs.get(vr)
-            if name is None:               # a parameter (or the wrong type): the slow path
-                super().set_real([vr], [value])
+            if name is None:               # parameter, output, refused input, unknown: slow path
+                self._set_real_slow(vr, value)
             else:
                 vals[name] = float(value)
 
+    def _set_real_slow(self, vr, value):
+        if vr in self._outputs:
+            self.fail(f"fmi2SetReal({self._outputs[vr]}): an output (initial = calculated) "
+                      "cannot be set (FMI 2.0 section 2.2.7)")
+        if vr in self._inputs:             # only here after fmi2Terminate
+            self.fail(f"fmi2SetReal({self._inputs[vr]}) is not allowed in state {self.fmi_state}")
+        self._typed(vr, Real, "fmi2SetReal")
+        self.guarded(super().set_real)([vr], [value])   # the parameter's setter checks the state
+
     def set_integer(self, vrs, values):
         self._out = None
-        super().set_integer(vrs, values)
+        for vr in vrs:
+            self._typed(vr, Integer, "fmi2SetInteger")
+        self.guarded(super().set_integer)(vrs, values)
 
     def get_real(self, vrs):
         getters = self._real_get
         try:
             return [getters[vr]() for vr in vrs]
-        except KeyError:
-            return super().get_real(vrs)   # raises pythonfmu's TypeError naming the reference
+        except KeyError:                   # refused state or not a Real: the slow path
+            self.require_readable("fmi2GetReal")
+            for vr in vrs:
+                self._typed(vr, Real, "fmi2GetReal")
+            raise AssertionError("unreachable: every Real has a getter")
+
+    def get_integer(self, vrs):
+        self.require_readable("fmi2GetInteger")
+        for vr in vrs:
+            self._typed(vr, Integer, "fmi2GetInteger")
+        return self.guarded(super().get_integer)(vrs)
+
+    # No Boolean or String variables: pythonfmu's versions would raise a bare KeyError.
+    def get_boolean(self, vrs):
+        self._no_such_type("fmi2GetBoolean", vrs)
+
+    def get_string(self, vrs):
+        self._no_such_type("fmi2GetString", vrs)
+
+    def set_boolean(self, vrs, values):
+        self._no_such_type("fmi2SetBoolean", vrs)
+
+    def set_string(self, vrs, values):
+        self._no_such_type("fmi2SetString", vrs)
+
+    def _no_such_type(self, function, vrs):
+        if vrs:
+            self.fail(f"{function}: value reference {vrs[0]}: this FMU has no variable of that type")
+        return []
+
+    def _typed(self, vr, kind, function):
+        var = self.vars.get(vr)
+        if not isinstance(var, kind):
+            what = "no variable" if var is None else f"{var.name}, of another type"
+            self.fail(f"{function}: value reference {vr} is {what}")
+
+    # -- the FMI 2.0 state machine --------------------------------------------
+    def to_xml(self, model_options=None):
+        """modelDescription.xml (build time, not an FMI call): pythonfmu's builder reads
+        the start values through get_real on a just-instantiated slave."""
+        state, self.fmi_state, self._real_get = self.fmi_state, INITIALIZATION, self._getters
+        try:
+            return super().to_xml(model_options or {})
+        finally:
+            self.fmi_state, self._real_get = state, {}
+
+    def require_state(self, function: str, *allowed: str):
+        """Refuse ``function`` unless the FMU is in one of the ``allowed`` states."""
+        if self.fmi_state not in allowed:
+            self.fail(f"{function} is not allowed in state {self.fmi_state} "
+                      f"(allowed in: {', '.join(allowed)}; FMI 2.0 section 4.2.4)")
+
+    def require_readable(self, function: str):
+        self.require_state(function, INITIALIZATION, STEP, TERMINATED)
+
+    def refuse_step(self):
+        """do_step outside stepComplete (the one test on the per-step path failed)."""
+        self.require_state("fmi2DoStep", STEP)
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.require_state("fmi2SetupExperiment", INSTANTIATED)
+
+    def enter_initialization_mode(self):
+        self.require_state("fmi2EnterInitializationMode", INSTANTIATED)
+        self.fmi_state = INITIALIZATION
+        self._real_get = self._getters
 
     def exit_initialization_mode(self):
+        self.require_state("fmi2ExitInitializationMode", INITIALIZATION)
         self._out = None
         self.prepared = False
-        self.ensure_prepared()
+        self.ensure_prepared()             # a refused parameter keeps initializationMode
+        self.fmi_state = STEP
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.fmi_state is not STEP:
+            self.refuse_step()
         return True
+
+    def terminate(self):
+        self.require_state("fmi2Terminate", STEP)
+        self.fmi_state = TERMINATED
+        self._input_vr = {}                # inputs now go to the slow path, which refuses
 
     # -- errors -----------------------------------------------------------
     def fail(self, message: str):
