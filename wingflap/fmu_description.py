@@ -32,6 +32,10 @@ EXTRA_UNIT_BASES = {
     "s/rad": {"s": 1, "rad": -1},
     "N/m/s": {"kg": 1, "s": -3},
     "m/s2": {"m": 1, "s": -2},
+    # LQR/MBB weights: J = x' Q x + r_u u^2 is dimensionless with x[4..10]
+    # dimensionless or rad, x[1..3] in 1/s or rad/s, u in N.m/m (= N = kg.m/s2).
+    "s2": {"s": 2},
+    "1/(N.m/m)2": {"kg": -2, "m": -2, "s": 4},
 }
 EXTRA_UNITS = {
     "g_h": "N.s/m", "g_alpha": "N.m.s/m/rad",
@@ -39,6 +43,7 @@ EXTRA_UNITS = {
     "sc1": "s/m", "sc2": "s/rad", "sc3": "N.m/m",
     "P_m": "N/m", "t_p": "s", "t_0": "s", "w_0": "m/s", "L_g": "m",
     "f_b_dot": "N/m/s", "w_G_dot": "m/s2",
+    "q_vel": "s2", "r_u": "1/(N.m/m)2",   # q_disp, q_lag: dimensionless (rad counts as 1)
 }
 _BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 _CHILD_ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions",
