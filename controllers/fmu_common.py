@@ -111,6 +111,7 @@ class WingflapSlave(Fmi2Slave):
         self.default_experiment = DEFAULT_EXPERIMENT
         self.values: dict = {}
         self.parameter_names: list = []
+        self.starts: dict = {}           # parameter -> start value
         self.prepared = False        # prepare() must run before the next outputs()
         self._out = None             # cached outputs() tuple, None: stale
         self._n_out = 0
@@ -157,12 +158,14 @@ class WingflapSlave(Fmi2Slave):
     def parameter(self, name: str, start: float, description: str, tunable: bool = False):
         var = Fmi2Variability.tunable if tunable else Fmi2Variability.fixed
         self.parameter_names.append(name)
+        self.starts[name] = float(start)
         self._real(name, start, Fmi2Causality.parameter, var, description,
                    self._parameter_setter(name, float, var.name))
 
     def integer_parameter(self, name: str, start: int, description: str):
         self.values[name] = int(start)
         self.parameter_names.append(name)
+        self.starts[name] = int(start)
         self.register_variable(Integer(
             name, start=int(start), causality=Fmi2Causality.parameter,
             variability=Fmi2Variability.fixed, description=description,
@@ -201,8 +204,18 @@ class WingflapSlave(Fmi2Slave):
 
     def ensure_prepared(self):
         if not self.prepared:
+            vals = self.values
+            for n in self.parameter_names:     # NaN is never a physical value, used or not
+                if vals[n] != vals[n]:
+                    self.fail(f"parameter {n} = nan is not a number")
             self.guarded(self.prepare)()
             self.prepared = True
+
+    def changed_parameters(self) -> str:
+        """'a = 1, b = 2': the parameters set away from their start values (names the
+        likely culprit when a design fails for a reason the law cannot pin on one)."""
+        return ", ".join(f"{n} = {self.values[n]!r}" for n in self.parameter_names
+                         if self.values[n] != self.starts[n]) or "all at their start values"
 
     def _evaluate(self):
         if not self.prepared:

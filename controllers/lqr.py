@@ -67,7 +67,7 @@ class LQR(WingflapSlave):
         try:
             design = control.lqr_design(plant_parameters(self), **weights(self))
         except (ValueError, model.ParameterError) as e:
-            self.fail(f"LQR design failed: {e}")
+            self.fail(f"LQR design failed: {e} (parameters set: {self.changed_parameters()})")
         self.K10 = control.gain_tuple(design.K10)
 
     def outputs(self) -> tuple:

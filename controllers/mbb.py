@@ -46,7 +46,7 @@ class MBB(WingflapSlave):
         try:
             design = DESIGNERS[d](plant_parameters(self), **weights(self))
         except (ValueError, model.ParameterError) as e:
-            self.fail(f"MBB design failed: {e}")
+            self.fail(f"MBB design failed: {e} (parameters set: {self.changed_parameters()})")
         self.K10 = control.gain_tuple(design.K10)
         self.law = (float(v["u_max"]), float(v["delta"]), int(v["mode"]))
 
