@@ -207,7 +207,7 @@ class WingflapSlave(Fmi2Slave):
             vals = self.values
             for n in self.parameter_names:     # NaN is never a physical value, used or not
                 if vals[n] != vals[n]:
-                    self.fail(f"parameter {n} = nan is not a number")
+                    self.fail(f"parameter {n} = nan is not finite")
             self.guarded(self.prepare)()
             self.prepared = True
 
