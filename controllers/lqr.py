@@ -25,7 +25,10 @@ def register_plant_parameters(slave):
         if v.type == "Integer":
             slave.integer_parameter(v.name, v.start, v.description)
         else:
-            slave.parameter(v.name, v.start, f"plant parameter: {v.description}")
+            # Same variability as on the plant: V is tunable there, so here too; a
+            # new V between steps redesigns the gain (gain scheduling).
+            slave.parameter(v.name, v.start, f"plant parameter: {v.description}",
+                            tunable=v.variability == "tunable")
 
 
 def register_weights(slave):

@@ -488,9 +488,9 @@ def test_lqr_and_mbb_fmus_equal_the_library_laws_bit_for_bit(dist, v_flutter):
         g.close()
 
 
-def test_parameter_change_after_initialisation_redesigns(dist, v_flutter):
-    """The design is cached; a parameter set after initialisation (seen by its
-    setter) gives the new design's u, setting the old value back the old u."""
+def test_tunable_speed_after_initialisation_redesigns(dist, v_flutter):
+    """V is tunable, as on the plant: set after initialisation (seen by its setter)
+    it gives the new design's u, setting the old value back the old u."""
     f = Fmu(dist / "LQR.fmu", "lqr_redesign", {"V": 1.05 * v_flutter})
     x = list(np.linspace(-0.01, 0.02, 10))
     f.slave.setReal([f.vr[n] for n in PAPER], x)
