@@ -575,8 +575,8 @@ LAWS = {
     "MBB": {"fmu": "MBB", "inputs": "paper",
             "parameters": {"u_max": 1.0, "delta": 0.1, "mode": 0, "design": 0, "q_disp": 1.0, "r_u": 1e-6},
             "setting": "u_max = 1 N.m/m, linear band delta = 0.1 N.m/m, Riccati P at each V (Fig. 12)"},
-    "FLC": {"fmu": "FLC", "inputs": "rates", "parameters": {"sc1": 100.0, "sc2": 100.0, "sc3": 1.0},
-            "setting": "sc1 = sc2 = 100, sc3 = 1 N.m/m, inputs h_dot, alpha_dot (Fig. 12)"},
+    "FLC": {"fmu": "FLC", "inputs": "rates", "parameters": {"sc1": 10.0, "sc2": 10.0, "sc3": 1.0},
+            "setting": "sc1 = sc2 = 10, sc3 = 1 N.m/m, inputs h_dot, alpha_dot (Fig. 12)"},
 }
 COMPARE_LOAD = 'kind = 2, P_m = "1 lbf/ft"'
 COMPARE_SPEEDS = (0.9, 1.0, 1.0219)
@@ -654,10 +654,13 @@ def linear_boundaries(V_F: float, quick: bool) -> dict:
     """Closed-loop flutter speeds (V/V_F) of the linear laws from the model's eigenvalues."""
     p0 = model.parameters(zeta_beta=PLANT_ZETA_BETA)
     n = 41 if quick else 201
-    K_vf = control.velocity_feedback_gain(6.0, 6.0)
+    vf, flc = LAWS["velocity feedback"]["parameters"], LAWS["FLC"]["parameters"]
+    K_vf = control.velocity_feedback_gain(vf["g_h"], vf["g_alpha"])
     K_fix = control.lqr_design(p0, V=V_F).K_state
+    # Small motion: the FLC is rate feedback with gains k0 sc3 sc1 (h_dot), k0 sc3 sc2 (alpha_dot).
     k0 = control.flc_slope()
-    K_flc = control.velocity_feedback_gain(k0 * 100.0, k0 * 100.0)
+    flc_gains = [k0 * flc["sc3"] * flc["sc1"], k0 * flc["sc3"] * flc["sc2"]]
+    K_flc = control.velocity_feedback_gain(*flc_gains)
     laws = {
         "velocity feedback": lambda V: K_vf,
         "LQR": lambda V: control.lqr_design(p0, V=V).K_state,
@@ -668,7 +671,7 @@ def linear_boundaries(V_F: float, quick: bool) -> dict:
     for name, K in laws.items():
         out[name] = {"continuous": _eigen_boundary(K, V_F, n=n),
                      "sampled_1ms": _eigen_boundary(K, V_F, n=n, sampled_h=1e-3)}
-    out["FLC linearised (small motion)"]["gains"] = [k0 * 100.0, k0 * 100.0]
+    out["FLC linearised (small motion)"]["gains"] = flc_gains
     return out
 
 
