@@ -25,12 +25,11 @@ import json
 import math
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
+from raw_fmi import H, STATES, RawSlave, fmi2Error, fmi2Fatal, fmi2OK, fmi2Warning, status_of
 
 NAMES = ("VelocityFeedback", "LQR", "MBB", "FLC", "Disturbance")
-STATES = ("instantiated", "initializationMode", "stepComplete", "terminated")
 READABLE = {"initializationMode", "stepComplete", "terminated"}
 # call -> states where FMI 2.0 allows it (of STATES); the others must fail.
 ALLOWED = {
@@ -59,8 +58,6 @@ FORBIDDEN = [(s, f) for f, ok in ALLOWED.items() for s in STATES if s not in ok]
 SUCCEED = [(s, f) for f, ok in ALLOWED.items() if f in MUST_SUCCEED for s in STATES if s in ok]
 BAD_LABELS = ("zero", "negative", "nan", "+inf", "-inf", "huge")
 BAD_INPUTS = {"nan": math.nan, "+inf": math.inf, "-inf": -math.inf}
-fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal = range(5)
-H = 1e-3  # communication step (s)
 
 
 def bad_value(label: str, default: float) -> float:
@@ -74,15 +71,13 @@ def bad_value(label: str, default: float) -> float:
 
 def child(fmu_path: str) -> None:
     """Run the state table, the bad parameters and the bad inputs; print one JSON document."""
-    from ctypes import byref, c_double, c_int, c_void_p  # noqa: F401
+    from ctypes import byref, c_double, c_int  # noqa: F401
 
-    from fmpy import extract, read_model_description
     from fmpy.fmi1 import FMICallException
-    from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CoSimulation, fmi2ValueReference,
-                           free)
+    from fmpy.fmi2 import fmi2ValueReference
 
-    md = read_model_description(fmu_path, validate=False)
+    rs = RawSlave(fmu_path, "rb")
+    md, fmu, log = rs.md, rs.fmu, rs.log
     mv = md.modelVariables
     pick = lambda pred: next((v for v in mv if pred(v)), None)  # noqa: E731
     var = {
@@ -97,27 +92,6 @@ def child(fmu_path: str) -> None:
     }
     inputs = [v for v in mv if v.causality == "input"]
     outputs = [v.valueReference for v in mv if v.causality == "output"]
-    unz = extract(fmu_path)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unz, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="rb")
-    log = []
-
-    def logger(env, name, status, category, message):
-        log.append((int(status), message.decode("utf-8", "replace")))
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    resources = (Path(unz) / "resources").as_uri().encode()
-
-    def status_of(thunk):
-        try:
-            r = thunk()
-            return fmi2OK if r is None else int(r)
-        except FMICallException as e:
-            return int(e.status)
-
     def vrs(*vs):
         return (fmi2ValueReference * len(vs))(*[v.valueReference for v in vs])
 
@@ -154,23 +128,9 @@ def child(fmu_path: str) -> None:
         }
 
     def instantiate():
-        c = fmu.fmi2Instantiate(b"rb", fmi2CoSimulation, md.guid.encode(), resources, byref(cb), 0, 1)
-        if not c:
-            raise RuntimeError("fmi2Instantiate returned NULL")
-        return c
+        return rs.instantiate(logging_on=True)
 
-    def drive(c, state):
-        """From instantiated to state; the current time."""
-        order = STATES.index(state)
-        if order >= 1:
-            fmu.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0)
-            fmu.fmi2EnterInitializationMode(c)
-        if order >= 2:
-            fmu.fmi2ExitInitializationMode(c)
-            fmu.fmi2DoStep(c, 0.0, H, 1)
-        if order >= 3:
-            fmu.fmi2Terminate(c)
-        return H if order >= 2 else 0.0
+    drive = rs.drive
 
     def normal_run(c):
         """Setup, initialise, 5 steps with small inputs; every output."""

@@ -17,12 +17,10 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-# The four states a synchronous co-simulation FMU can be driven into.
-STATES = ("instantiated", "initializationMode", "stepComplete", "terminated")
+from raw_fmi import H, STATES, RawSlave, fmi2Error, fmi2OK, status_of
 
 # function -> states where FMI 2.0 allows it (of STATES); the others must fail.
 ALLOWED = {
@@ -59,8 +57,6 @@ NULL_FUNCTIONS = ("fmi2SetupExperiment", "fmi2EnterInitializationMode", "fmi2Exi
                   "fmi2Terminate", "fmi2Reset", "fmi2DoStep", "fmi2GetReal(output)",
                   "fmi2SetReal(input)", "fmi2GetFMUstate", "fmi2SetDebugLogging")
 
-fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal = range(5)
-H = 1e-3  # communication step of the runs (s)
 
 
 # --------------------------------------------------------------- the child
@@ -69,15 +65,11 @@ def child(fmu_path: str) -> None:
     """Run every pair; print one JSON document."""
     from ctypes import byref, c_double, c_int, c_void_p
 
-    from fmpy import extract, read_model_description
     from fmpy.fmi1 import FMICallException
-    from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CoSimulation, fmi2ValueReference,
-                           free)
-    from fmpy.logging import addLoggerProxy
+    from fmpy.fmi2 import fmi2ValueReference
 
-    md = read_model_description(fmu_path, validate=False)
-    by_name = {v.name: v for v in md.modelVariables}
+    rs = RawSlave(fmu_path, "sm", logger_proxy=True)
+    md, fmu, log = rs.md, rs.fmu, rs.log
     pick = lambda pred: next((v for v in md.modelVariables if pred(v)), None)  # noqa: E731
     out = pick(lambda v: v.causality == "output" and v.type == "Real")
     inp = pick(lambda v: v.causality == "input" and v.type == "Real")
@@ -85,28 +77,6 @@ def child(fmu_path: str) -> None:
     tunable = pick(lambda v: v.causality == "parameter" and v.variability == "tunable" and v.type == "Real")
     fixed_int = pick(lambda v: v.causality == "parameter" and v.type in ("Integer", "Enumeration"))
     outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
-
-    unz = extract(fmu_path)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unz, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="sm")
-    log = []
-
-    def logger(env, name, status, category, message):
-        log.append((int(status), message.decode("utf-8", "replace")))
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(cb))
-    resources = (Path(unz) / "resources").as_uri().encode()
-
-    def status_of(thunk):
-        try:
-            r = thunk()
-            return fmi2OK if r is None else int(r)
-        except FMICallException as e:
-            return int(e.status)
 
     vr = lambda v: (fmi2ValueReference * 1)(v.valueReference)  # noqa: E731
 
@@ -145,24 +115,7 @@ def child(fmu_path: str) -> None:
             fmu.fmi2FreeFMUstate(c, byref(state))
         return st
 
-    def instantiate():
-        c = fmu.fmi2Instantiate(b"sm", fmi2CoSimulation, md.guid.encode(), resources, byref(cb), 0, 0)
-        if not c:
-            raise RuntimeError("fmi2Instantiate returned NULL")
-        return c
-
-    def drive(c, state):
-        """From instantiated to state; returns the current time."""
-        order = STATES.index(state)
-        if order >= 1:
-            fmu.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0)
-            fmu.fmi2EnterInitializationMode(c)
-        if order >= 2:
-            fmu.fmi2ExitInitializationMode(c)
-            fmu.fmi2DoStep(c, 0.0, H, 1)
-        if order >= 3:
-            fmu.fmi2Terminate(c)
-        return H if order >= 2 else 0.0
+    instantiate, drive = rs.instantiate, rs.drive
 
     def normal_run(c):
         """Setup, initialise, 5 steps with a unit input; the outputs."""
