@@ -27,6 +27,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from raw_fmi import RawSlave
 
 from wingflap import model
 from wingflap import variables as decl
@@ -59,30 +60,12 @@ def bad_value(name: str, label: str):
 # --------------------------------------------------------------- the child
 
 def child(fmu_path: str) -> None:
-    from ctypes import byref
-
-    from fmpy import extract, read_model_description
     from fmpy.fmi1 import FMICallException
-    from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
-    from fmpy.logging import addLoggerProxy
 
-    md = read_model_description(fmu_path, validate=False)
+    rs = RawSlave(fmu_path, "bad", logger_proxy=True)
+    md, slave, log, cb = rs.md, rs.fmu, rs.log, rs.cb
     vrs = {v.name: v.valueReference for v in md.modelVariables}
     outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
-    unz = extract(fmu_path)
-    log = []
-
-    def logger(env, name, status, category, message):
-        log.append((int(status), message.decode("utf-8", "replace")))
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(cb))
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=unz, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName="bad")
 
     def attempt(calls):
         """Run (label, thunk) pairs until one fails; what happened."""
