@@ -56,18 +56,22 @@ fmu = "WingFlap"
 '''
 
 
-def scenario_toml(stop: float, step: float, algorithm: str) -> str:
+def scenario_toml(stop: float, step: float, algorithm: str, name: str = "bench_peers",
+                  speeds: str | None = None) -> str:
+    """The closed loop plant + LQR + blast as a scenario; at V = 1.02 V_F, or swept
+    over ``speeds`` (a [sweep] table body, e.g. from/to/num) by bench_sweep.py."""
     conns = "".join(f'[[connection]]\nfrom = "plant.x[{k}]"\nto = "ctrl.x[{k}]"\n' for k in range(1, 11))
-    return f'''name = "bench_peers"
+    speed = f'[sweep]\nparameter = "V"\n{speeds}\n' if speeds else ""
+    fixed_v = "" if speeds else 'V = "1.02 V_F"\n'
+    return f'''name = "{name}"
 record = ["plant.h", "plant.alpha", "plant.beta", "plant.u", "plant.f_b"]
 [master]
 stop = {stop!r}
 step = {step!r}
 algorithm = "{algorithm}"
 [parameters]
-V = "1.02 V_F"
-zeta_beta = 0.02
-[fmu.plant]
+{fixed_v}zeta_beta = 0.02
+{speed}[fmu.plant]
 fmu = "WingFlap"
 [fmu.load]
 fmu = "Disturbance"

@@ -33,34 +33,10 @@ from wingflap import build, scenario, sweep  # noqa: E402
 
 
 def sweep_toml(stop: float, runs: int) -> str:
-    conns = "".join(f'[[connection]]\nfrom = "plant.x[{k}]"\nto = "ctrl.x[{k}]"\n' for k in range(1, 11))
-    return f'''name = "bench_sweep"
-record = ["plant.h", "plant.alpha", "plant.beta", "plant.u"]
-[master]
-stop = {stop!r}
-step = 0.001
-[parameters]
-zeta_beta = 0.02
-[sweep]
-parameter = "V"
-from = "0.8 V_F"
-to = "1.1 V_F"
-num = {runs}
-[fmu.plant]
-fmu = "WingFlap"
-[fmu.load]
-fmu = "Disturbance"
-parameters = {{ kind = 1, P_m = "1 lbf/ft", t_p = 0.05, r = 1.0 }}
-[fmu.ctrl]
-fmu = "LQR"
-parameters = {{ q_disp = 1.0, r_u = 1e-6 }}
-[[connection]]
-from = "load.f_b"
-to = "plant.f_b"
-{conns}[[connection]]
-from = "ctrl.u"
-to = "plant.u"
-'''
+    """bench_peers.py's closed loop, swept over V."""
+    from bench_peers import scenario_toml
+    return scenario_toml(stop, 0.001, "gauss-seidel", name="bench_sweep",
+                         speeds=f'from = "0.8 V_F"\nto = "1.1 V_F"\nnum = {runs}')
 
 
 def timed(fn):
