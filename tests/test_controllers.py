@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from raw_fmi import RawSlave
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
@@ -226,21 +227,8 @@ def test_c_host_with_the_python_preload_recipe(dist, tmp_path):
 def test_bad_parameter_is_refused_and_named(dist):
     """A non-physical plant parameter in the LQR: the call fails (pythonfmu 0.7.0
     reports every Python exception as fmi2Fatal) and the log names the parameter."""
-    from fmpy import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-    md = read_model_description(str(dist / "LQR.fmu"))
-    messages = []
-
-    def logger(env, instance, status, category, message):
-        messages.append((status, message.decode()))
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(dist / "LQR.fmu")),
-                  modelIdentifier="LQR", instanceName="bad")
+    rs = RawSlave(str(dist / "LQR.fmu"), "bad")
+    md, s, messages, cb = rs.md, rs.fmu, rs.log, rs.cb
     s.instantiate(loggingOn=True, callbacks=cb)
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
@@ -441,23 +429,10 @@ _CALLBACKS: list = []
 
 def logging_slave(fmu: Path, name: str):
     """An FMU2Slave with a logger collecting (status, message); returns (slave, vr, messages)."""
-    from fmpy import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-    md = read_model_description(str(fmu))
-    messages = []
-
-    def logger(env, instance, status, category, message):
-        messages.append((status, message.decode()))
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    rs = RawSlave(str(fmu), name)
+    md, s, messages, cb = rs.md, rs.fmu, rs.log, rs.cb
     s.instantiate(loggingOn=True, callbacks=cb)
-    _CALLBACKS.append((cb, logger))     # alive until exit, like the master's loggers
+    _CALLBACKS.append(rs)               # callbacks alive until exit, like the master's loggers
     return s, {v.name: v.valueReference for v in md.modelVariables}, messages
 
 
