@@ -16,7 +16,7 @@ fmus: setup
 
 # Sets up, builds every FMU when missing or stale, and runs one paper figure end to end.
 demo: fmus
-	$(PYTHON) -m wingflap.cli run $(SCENARIO)
+	$(PYTHON) -m wingflap.cli.main run $(SCENARIO)
 
 # Sets up (Python packages, clang, VDMCheck2) and runs the whole test suite.
 test: setup-test

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import time
 
-from wingflap import flutter as F
-from wingflap.variables import ft_per_s
+from wingflap.physics import flutter as F
+from wingflap.declarations import ft_per_s
 
 
 def best_of(fn, repeat):

@@ -3,7 +3,7 @@ inputs, fmi2DoStep, read its outputs (the controller's share of a closed loop).
 
 Prints numbers (not a test). Target (the portable-FMU issue): each native
 controller's set inputs + doStep + get outputs <= 0.2 us. Per model, from the C
-host's bench mode (wingflap/host/fmi2_host.c, spec `bench N`):
+host's bench mode (wingflap/fmi/host/fmi2_host.c, spec `bench N`):
   doStep          N doSteps of a fixed size
   set+step+get    every Real input in one fmi2SetReal (values alternating between
                   two vectors), fmi2DoStep, every Real output in one fmi2GetReal:
@@ -26,8 +26,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from wingflap import build_native
-from wingflap import host as harness
+from wingflap.fmus import native as build_native
+from wingflap.fmi import host as harness
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_peers import cpu_model  # noqa: E402

@@ -9,22 +9,22 @@ divided by the extra steps: load/instantiate/teardown cancel), and that
 marginal cost relative to our master's (Gauss-Seidel, compiled loop).
 
 Peers, all in this one process run:
-  ours (GS)           wingflap.master.run, Gauss-Seidel (the default), compiled loop
+  ours (GS)           wingflap.cosim.master.run, Gauss-Seidel (the default), compiled loop
   ours (Jacobi)       the same, [master] algorithm = "jacobi"
   ours (GS, Python loop)  the same FMI calls from the Python loop (the fallback)
   ours, plant alone   the master stepping the C plant by itself (its own overhead)
-  libcosim            the same system exported with wingflap.ssp, run by libcosimpy
+  libcosim            the same system exported with wingflap.ssp.export, run by libcosimpy
                       (fixed-step, Jacobi); trajectories agree with ours (Jacobi)
   fmpy                fmpy.simulate_fmu on the plant alone, the control u(t) and
                       the load f_b(t) of our run as an input table
   numpy loop          x+ = (Phi - Gamma0_u K) x + Gamma0_f f_b(t_k): the exactly
-                      discretised closed loop (wingflap.model.discretize, the LQR
-                      gain of wingflap.control); the floor for a Python loop
+                      discretised closed loop (wingflap.physics.model.discretize, the LQR
+                      gain of wingflap.physics.control); the floor for a Python loop
   C floor             the same FMUs' own fmi2GetReal/SetReal/DoStep calls, exactly
                       those our Gauss-Seidel loop makes per step (taken from its
                       plan), in a plain C loop with no master logic (FLOOR_C below):
                       what any master calling these FMUs must pay
-  C host              the plant's fmi2DoStep alone in wingflap/host/fmi2_host.c (bench N)
+  C host              the plant's fmi2DoStep alone in wingflap/fmi/host/fmi2_host.c (bench N)
 
 Targets: ours (GS) at least 50x faster per macro step than libcosim, faster than
 the numpy loop, within 3x of the C floor.
@@ -47,7 +47,10 @@ from pathlib import Path
 
 import numpy as np
 
-from wingflap import build_native, control, loads, master, model, scenario, ssp
+from wingflap.fmus import native as build_native
+from wingflap.physics import control, loads, model
+from wingflap.cosim import master, scenario
+from wingflap.ssp import export as ssp
 
 MODELS = ("WingFlap", "LQR", "Disturbance")   # the native FMUs of the system
 
@@ -336,7 +339,7 @@ def peer_numpy(sc, stop, step, repeat):
 
 
 def peer_c_host(plant_fmu, tmp, steps):
-    from wingflap import host as harness
+    from wingflap.fmi import host as harness
 
     unzipdir = harness.unzip(plant_fmu, tmp / "plant_unzipped")
     exe = harness.compile_host(tmp)

@@ -2,7 +2,7 @@
 
 Prints numbers (not a test). Usage:  python benchmarks/bench_plant.py [--steps N]
 
-- C host (wingflap/host/fmi2_host.c, spec `bench N`): N doSteps of a fixed size (step
+- C host (wingflap/fmi/host/fmi2_host.c, spec `bench N`): N doSteps of a fixed size (step
   cache hit), N doSteps each followed by reading all 19 outputs, and steps
   whose size changes every time (cache miss: one 16 x 16 matrix exponential).
 - fmpy FMU2Slave.doStep (ctypes): the same fixed-size stepping.
@@ -18,8 +18,8 @@ from pathlib import Path
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from wingflap import build_native
-from wingflap import host as harness
+from wingflap.fmus import native as build_native
+from wingflap.fmi import host as harness
 
 
 def bench_fmpy(unzipdir: Path, steps: int, h: float = 1e-3) -> dict:

@@ -1,5 +1,5 @@
 """Per-call cost of pythonfmu 0.7.0 FMUs through the raw ctypes entry points (what
-wingflap.master calls): a trivial pythonfmu FMU (10 Real inputs, 1 output, do_step
+wingflap.cosim.master calls): a trivial pythonfmu FMU (10 Real inputs, 1 output, do_step
 returns True: pythonfmu's own floor), our LQR and Disturbance FMUs (the floor plus
 our Python), and the C plant (ctypes + C: the host's own floor).
 
@@ -92,7 +92,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from pythonfmu import FmuBuilder
 
-    from wingflap import build
+    from wingflap.fmus import build
     with tempfile.TemporaryDirectory() as td:
         td = Path(td)
         (td / "trivial.py").write_text(TRIVIAL)
@@ -105,7 +105,7 @@ def main(argv=None) -> int:
             ("Disturbance (ours), kind 1", fmus["Disturbance"], {"t_p": 1e9}, [], "f_b"),
             ("WingFlap plant (C)", fmus["WingFlap"], {}, ["u", "w_G", "f_b"], "alpha"),
         ]
-        print(f"us per call, best of {args.repeat} x {args.calls} calls (raw ctypes, as wingflap.master)")
+        print(f"us per call, best of {args.repeat} x {args.calls} calls (raw ctypes, as wingflap.cosim.master)")
         for label, path, params, ins, out in cases:
             s, vr = open_fmu(Path(path), params)
             for what, us in measure(s, vr, ins, out, args.calls, args.repeat).items():

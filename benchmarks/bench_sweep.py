@@ -2,7 +2,7 @@
 
 The sweep: the closed loop plant + LQR + blast (as benchmarks/bench_peers.py)
 at 64 speeds from 0.8 to 1.1 V_F, each run --stop s (default 10 s, the system of bench_peers) at 1 ms,
-through wingflap.sweep.run_variants (the code `wingflap run` uses), nothing
+through wingflap.cosim.sweep.run_variants (the code `wingflap run` uses), nothing
 written to disk. Printed: wall time of each way, speedup over serial and the
 parallel efficiency speedup / workers (target: >= 90 % of linear for Dask on
 this machine's cores), runs per second per core, and a check that the three ways
@@ -34,7 +34,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 
 from bench_peers import cpu_model  # noqa: E402
-from wingflap import build, scenario, sweep  # noqa: E402
+from wingflap.fmus import build  # noqa: E402
+from wingflap.cosim import scenario, sweep
 
 
 def sweep_toml(stop: float, runs: int) -> str:
@@ -46,7 +47,7 @@ def sweep_toml(stop: float, runs: int) -> str:
 
 def _runs_timed(variants) -> float:
     """Seconds this process takes to run the variants one after another."""
-    from wingflap import master
+    from wingflap.cosim import master
     t0 = time.perf_counter()
     for v in variants:
         master.run(v)
@@ -86,7 +87,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         dist = tmp / "dist"
-        from wingflap import build_native
+        from wingflap.fmus import native as build_native
         build_native.ensure_built(dist, models=["WingFlap", "LQR", "Disturbance"])
         path = tmp / "sweep.toml"
         path.write_text(sweep_toml(args.stop, args.runs))
@@ -164,7 +165,7 @@ def rss_mib() -> float:
 
 def rss_over_runs(tmp: Path, runs: int, stop: float, dist: Path) -> list:
     """[(runs done, RSS MiB)] while this process makes ``runs`` runs one after another."""
-    from wingflap import master
+    from wingflap.cosim import master
     path = tmp / "rss.toml"
     path.write_text(sweep_toml(stop, 2).replace('from = "0.8 V_F"\nto = "1.1 V_F"\nnum = 2', 'values = ["1.0 V_F"]'))
     variant = scenario.load(path, dist=dist).variants()[0]

@@ -43,7 +43,7 @@ def main(argv=None) -> int:
         return 2
     fmu = args.fmu
     if fmu is None:
-        from wingflap import build_native
+        from wingflap.fmus import native as build_native
         from wingflap.paths import dist_dir
         if args.model not in build_native.available_models():
             print(f"no native model {args.model!r} (have {', '.join(build_native.available_models())})",

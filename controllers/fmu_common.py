@@ -2,8 +2,8 @@
 
 Bundled into every FMU next to the slave script, and the base class of a
 controller of one's own (controllers/template.py; ``python build_fmu.py
---python my_slave.py``). The control laws themselves are in wingflap.control /
-wingflap.loads (bundled too); this file only registers variables, validates
+--python my_slave.py``). The control laws themselves are in wingflap.physics.control /
+wingflap.physics.loads (bundled too); this file only registers variables, validates
 parameters and reports errors the FMI way: a Python
 exception inside a callback is logged (status fmi2Error, category logStatusError,
 the message naming the bad value) and re-raised. pythonfmu 0.7.0's C layer turns
@@ -18,7 +18,7 @@ variables one by one (``parameter``, ``input``, ``output``, ``calculated_paramet
 optionally with a unit (a name from wingflap/models/units.toml) and, for an
 output, the inputs it depends on. pythonfmu 0.7.0 writes neither units nor
 dependencies, so ``to_xml`` (build time) adds them to the model description it
-writes, with exact (repr) start values; wingflap.fmu_description.repair then
+writes, with exact (repr) start values; wingflap.fmus.description.repair then
 adds what FMI 2.0 needs around them (UnitDefinitions, InitialUnknowns, ...).
 
 Cost per step (issue 6): every fmi2 call is a Python call, so the per-step path does
@@ -145,9 +145,9 @@ class WingflapSlave(Fmi2Slave):
     # -- registration from a declaration ------------------------------------
     def declare(self, model: str):
         """Register every variable of the declared ``model`` (wingflap/models/<model>.toml,
-        read through wingflap.variables) in value-reference order; take its description,
+        read through wingflap.declarations) in value-reference order; take its description,
         version and default experiment too. Both flavours thus share one interface."""
-        from wingflap import variables as decl
+        from wingflap import declarations as decl
 
         d = decl.declaration(model)
         meta = d.model

@@ -5,9 +5,9 @@ first (same names, units, defaults and variability as WingFlap.fmu), the weights
 u_max, the inputs x[1..10], the output u and the gain K[1..10] as calculated
 parameters. At fmi2ExitInitializationMode it solves the CARE for the plant
 parameters it is given on the 8 aeroelastic states and applies u = -K x
-(wingflap.control.lqr_design), clipped to +-u_max when u_max > 0 and finite. The
+(wingflap.physics.control.lqr_design), clipped to +-u_max when u_max > 0 and finite. The
 design is redone only after a parameter changed (fmu_common); per step u is a
-math.fsum of ten products (wingflap.control.clipped_command, the same function as
+math.fsum of ten products (wingflap.physics.control.clipped_command, the same function as
 control.lqr_command).
 """
 import math
@@ -15,8 +15,8 @@ import operator
 
 from fmu_common import WingflapSlave
 
-from wingflap import control, model
-from wingflap import variables as decl
+from wingflap.physics import control, model
+from wingflap import declarations as decl
 
 PAPER_INPUTS = [f"x[{k}]" for k in range(1, 11)]
 GAINS = [f"K[{k}]" for k in range(1, 11)]            # calculated parameters, K[k] on x[k]

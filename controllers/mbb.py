@@ -4,7 +4,7 @@ s = R^-1 B' P x (= K x, N.m/m) with P from the CARE (design = 0) or the
 Lyapunov equation (design = 1, open loop must be stable), then
 mode 0: u = -u_max sat(s/delta) (delta = 0: pure bang-bang -u_max sgn(s));
 mode 1: u = -u_max sgn(s) outside the dead zone |s| <= delta, else 0.
-|u| <= u_max always (wingflap.control.mbb_command = check_mbb + mbb_law).
+|u| <= u_max always (wingflap.physics.control.mbb_command = check_mbb + mbb_law).
 Interface: wingflap/models/MBB.toml (the native FMU's): outputs u and the switching
 signal s, the gain K[1..10] as calculated parameters. The design and the parameter
 checks run once per parameter change (fmu_common).
@@ -12,7 +12,7 @@ checks run once per parameter change (fmu_common).
 from fmu_common import WingflapSlave
 from lqr import PAPER_INPUTS, plant_parameters, publish_gain, read_paper_state, weights
 
-from wingflap import control, model
+from wingflap.physics import control, model
 
 DESIGNERS = {0: control.lqr_design, 1: control.lyapunov_design}
 

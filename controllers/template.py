@@ -6,7 +6,7 @@ Copy this file, rename the class and the script, change the law, then build:
 
 which writes DIR/<ClassName>.fmu (default DIR: dist/), here PitchRateDamper.fmu,
 with a repaired modelDescription.xml (units, dependencies, InitialUnknowns: see
-wingflap/fmu_description.py). Use it in a scenario by its path:
+wingflap/fmus/description.py). Use it in a scenario by its path:
 
     [fmu.ctrl]
     fmu = "dist/PitchRateDamper.fmu"     # relative to the scenario file

@@ -1,13 +1,13 @@
 """VelocityFeedback FMU: combined plunge/pitch velocity feedback on the flap hinge moment.
 
-u = -(g_h h_dot + g_alpha alpha_dot)   (N.m/m; wingflap.control.velocity_feedback)
+u = -(g_h h_dot + g_alpha alpha_dot)   (N.m/m; wingflap.physics.control.velocity_feedback)
 Interface: wingflap/models/VelocityFeedback.toml (the native FMU's). Inputs are the
 plant outputs of the same names; u feeds through directly. The gains are tunable:
 a change is seen by their setter (fmu_common), and checked once then, not per step.
 """
 from fmu_common import WingflapSlave
 
-from wingflap import control
+from wingflap.physics import control
 
 INPUTS = ("h_dot", "alpha_dot")
 

@@ -14,7 +14,7 @@ def dist(tmp_path_factory) -> Path:
 
     Set WINGFLAP_TEST_DIST to reuse a folder between runs while developing.
     """
-    from wingflap.build import build_all
+    from wingflap.fmus.build import build_all
 
     reuse = os.environ.get("WINGFLAP_TEST_DIST")
     folder = Path(reuse) if reuse else tmp_path_factory.mktemp("dist")
@@ -26,7 +26,7 @@ def dist(tmp_path_factory) -> Path:
 def native_fmu(tmp_path_factory):
     """native_fmu("LQR") -> path of a freshly built native FMU of that model
     alone (built once per session and model)."""
-    from wingflap import build_native
+    from wingflap.fmus import native as build_native
 
     built: dict = {}
     reuse = os.environ.get("WINGFLAP_TEST_DIST")
@@ -49,7 +49,7 @@ def plant_fmu(native_fmu) -> Path:
 def native_dist(tmp_path_factory):
     """native_dist(["WingFlap", "VelocityFeedback"]) -> a dist/ folder holding the
     native FMUs of exactly those models (built once per session and set)."""
-    from wingflap import build_native
+    from wingflap.fmus import native as build_native
 
     built: dict = {}
 
@@ -69,7 +69,8 @@ def pythonfmu_dist(tmp_path_factory) -> Path:
     ``build_fmu.py`` puts in dist/pythonfmu/). The native controllers are tested in
     their own files; building them here would tie these tests to every native model.
     WINGFLAP_TEST_DIST reuses a dist/ folder between runs, as conftest's ``dist``."""
-    from wingflap.build import build_all, flavour_dir
+    from wingflap.fmus.build import build_all
+    from wingflap.paths import flavour_dir
 
     reuse = os.environ.get("WINGFLAP_TEST_DIST")
     folder = Path(reuse) if reuse else tmp_path_factory.mktemp("dist_pythonfmu")

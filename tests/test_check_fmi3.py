@@ -1,8 +1,8 @@
 """`wingflap check` on FMI 3.0 FMUs and on the Model Exchange of FMI 2.0 FMUs.
 
-- every native model's FMI 3.0 FMU (wingflap.build_fmi3) passes `wingflap
+- every native model's FMI 3.0 FMU (wingflap.fmus.fmi3) passes `wingflap
   check` with exit status 0: validate, the FMI 3.0 C host
-  (wingflap/host/fmi3_host.c) and fmusim (co-simulation and Model Exchange)
+  (wingflap/fmi/host/fmi3_host.c) and fmusim (co-simulation and Model Exchange)
   pass; vdmcheck, fmucheck and cosim are n/a, saying why;
 - n/a is not a failure, an un-asked skip still is; the JSON carries both;
 - the n/a reasons hold: fmuCheck refuses an FMI 3.0 FMU, libcosimpy cannot
@@ -32,7 +32,9 @@ from pathlib import Path
 
 import pytest
 
-from wingflap import build_fmi3, build_native, check, host
+from wingflap.fmus import fmi3 as build_fmi3, native as build_native
+from wingflap.check import checks as check
+from wingflap.fmi import host
 
 MODELS = build_native.available_models()
 HAVE_TOOLS = check.SHARED_TOOLS.is_dir()

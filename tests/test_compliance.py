@@ -22,8 +22,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wingflap import build_native, check, crosscheck, model
-from wingflap.build_controllers import FMUS as PYTHONFMU_NAMES
+from wingflap.fmus import native as build_native
+from wingflap.check import checks as check
+from wingflap.fmi import crosscheck
+from wingflap.physics import model
+from wingflap.fmus.pythonfmu import FMUS as PYTHONFMU_NAMES
 
 NATIVE = build_native.available_models()
 PYTHONFMU_HOST_STOP = 0.5  # s of simulated time in the C host for pythonfmu FMUs
@@ -41,7 +44,7 @@ def fmus(native_fmu) -> dict:
 
 @pytest.fixture(scope="session")
 def pythonfmus(tmp_path_factory) -> dict:
-    from wingflap import build_controllers
+    from wingflap.fmus import pythonfmu as build_controllers
     return build_controllers.ensure_built(tmp_path_factory.mktemp("pythonfmu"))
 
 
@@ -186,7 +189,7 @@ def test_usage_errors(capsys):
 
 @pytest.fixture(scope="session")
 def cross_dir(fmus, tmp_path_factory) -> Path:
-    """What build_fmu.py --cross-check writes (wingflap.crosscheck.write_all
+    """What build_fmu.py --cross-check writes (wingflap.fmi.crosscheck.write_all
     of the native FMUs), from the FMUs built alone."""
     out = tmp_path_factory.mktemp("crosscheck")
     crosscheck.write_all(fmus, out)
@@ -205,7 +208,7 @@ def test_cross_check_folder_agrees_with_fresh_run(cross_dir, fmus, name):
 
 
 def test_plant_reference_matches_numpy_model(cross_dir):
-    """Independent method: wingflap.model.simulate from the same _in.csv."""
+    """Independent method: wingflap.physics.model.simulate from the same _in.csv."""
     folder = crosscheck.find_folder(cross_dir, "WingFlap")
     opt = crosscheck.read_opt(folder / "WingFlap_ref.opt")
     names_in, table_in = crosscheck.read_csv(folder / "WingFlap_in.csv")
@@ -263,7 +266,7 @@ def test_host_catches_a_broken_fmu(tmp_path, flaw, caught, said):
     state for all instances (and, in turn, a reset or state restore that does
     nothing, an early end, a discarded step) fails exactly the comparisons it
     should, and no others."""
-    from wingflap import host
+    from wingflap.fmi import host
     if not shutil.which("cc"):
         pytest.skip("no C compiler")
     lib = tmp_path / "Bad.so"

@@ -11,7 +11,7 @@ test_fuzz.py).
   new slave object, so the same instance recovers (no new instantiation needed).
 - Bad parameter values (zero, negative, NaN, +-inf, huge): refused at
   fmi2ExitInitializationMode with a log naming the parameter exactly when the
-  library's own rule refuses them (wingflap.model.check_parameters through the
+  library's own rule refuses them (wingflap.physics.model.check_parameters through the
   LQR/MBB design, control.limit/check_mbb/FuzzyController, loads.load_function;
   VelocityFeedback: finite gains), accepted otherwise; NaN is refused everywhere.
 - Non-finite inputs: the first fmi2GetReal of u fails naming the input.
@@ -209,8 +209,8 @@ def child(fmu_path: str) -> None:
 
 def library_refuses(name: str, p: dict) -> bool:
     """Does the library (the laws the FMUs call) refuse parameters p of FMU ``name``?"""
-    from wingflap import control, loads, model
-    from wingflap import variables as decl
+    from wingflap.physics import control, loads, model
+    from wingflap import declarations as decl
 
     plant = {v.name: p[v.name] for v in decl.by_causality("parameter") if v.name in p}
     weights = {k: p[k] for k in ("q_disp", "q_vel", "q_lag", "r_u") if k in p}

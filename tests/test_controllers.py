@@ -2,7 +2,7 @@
 native plant FMU, and the laws.
 
 Every closed-loop number is measured twice, independently: from the eigenvalues
-of the linear model (wingflap.model, continuous A - B K and the exact sampled-data
+of the linear model (wingflap.physics.model, continuous A - B K and the exact sampled-data
 loop Phi - Gamma0 K of the co-simulation) and from a co-simulation of
 WingFlap.fmu with the controller FMU through fmpy (a short Python loop, step
 h = 1 ms: plant outputs at t -> controller -> u held over [t, t + h]).
@@ -21,7 +21,7 @@ from raw_fmi import RawSlave
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from wingflap import control, model
+from wingflap.physics import control, model
 
 H = 1e-3
 CONTROLLERS = ("VelocityFeedback", "LQR", "MBB", "FLC", "Disturbance")
@@ -32,9 +32,9 @@ PAPER = [f"x[{k}]" for k in range(1, 11)]
 
 @pytest.fixture(scope="module")
 def v_flutter() -> float:
-    """Bending-torsion flutter speed (m/s) of Table 1 (wingflap.flutter, eigenvalues)."""
+    """Bending-torsion flutter speed (m/s) of Table 1 (wingflap.physics.flutter, eigenvalues)."""
     try:
-        from wingflap.flutter import flutter_speed
+        from wingflap.physics.flutter import flutter_speed
         return flutter_speed(model.default_parameters())
     except ImportError:   # local bisection on the low-frequency (< 80 rad/s) modes
         def growth(V):
@@ -195,17 +195,17 @@ def test_fmu_state_round_trip_through_fmpy(pythonfmu_dist, name):
 
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_loads_and_steps_in_libcosimpy(pythonfmu_dist, name):
-    from wingflap.check import check_cosim
+    from wingflap.check.checks import check_cosim
     r = check_cosim(pythonfmu_dist / f"{name}.fmu")
     assert r.status == "pass", r.detail
 
 
 def test_c_host_with_the_python_preload_recipe(pythonfmu_dist, tmp_path):
-    """The repo's plain C host (wingflap/host/fmi2_host.c via wingflap.check) runs the
+    """The repo's plain C host (wingflap/fmi/host/fmi2_host.c via wingflap.check.checks) runs the
     LQR FMU (numpy + scipy's LAPACK inside) with LD_PRELOAD=libpython3.11.so,
     PYTHONHOME and PYTHONPATH: instantiate, initialise, step, state round trips,
     reset, two instances. Short run (0.05 s) to keep the test fast."""
-    from wingflap import check
+    from wingflap.check import checks as check
     fmu = pythonfmu_dist / "LQR.fmu"
     md = check.model_description(fmu)
     unpacked = tmp_path / "LQR"

@@ -1,9 +1,9 @@
 """The docs stay true to the code they describe.
 
 - docs/scenarios.md holds the table of every scenario key that
-  wingflap.scenario_format.keys_markdown() generates, between its markers (the
+  wingflap.cosim.format.keys_markdown() generates, between its markers (the
   format is declared once, in code: a key added there must show in the docs);
-- every generated variables table (wingflap.build_native.variables_markdown) is
+- every generated variables table (wingflap.fmus.native.variables_markdown) is
   current in the page build_native.docs_file names (docs/fmu.md for the plant,
   docs/controllers.md for the others);
 - every relative link in the docs and in README.md points at a file that exists,
@@ -21,11 +21,12 @@ from pathlib import Path
 
 import pytest
 
-from wingflap import build_native, scenario_format
+from wingflap.fmus import native as build_native
+from wingflap.cosim import format as scenario_format
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = REPO / "docs"
-KEYS_BEGIN = "<!-- BEGIN GENERATED SCENARIO KEYS (wingflap.scenario_format.keys_markdown) -->"
+KEYS_BEGIN = "<!-- BEGIN GENERATED SCENARIO KEYS (wingflap.cosim.format.keys_markdown) -->"
 KEYS_END = "<!-- END GENERATED SCENARIO KEYS -->"
 # Pages whose links are checked: ours, the generated report's, and the README's.
 PAGES = sorted(DOCS.rglob("*.md")) + [REPO / "README.md"]
@@ -47,7 +48,7 @@ def test_docs_scenarios_page_holds_the_generated_key_table():
     """docs/scenarios.md between its markers is exactly keys_markdown()."""
     text = (DOCS / "scenarios.md").read_text()
     assert _between(text, KEYS_BEGIN, KEYS_END).strip("\n") == scenario_format.keys_markdown().strip("\n"), \
-        "docs/scenarios.md's key table is stale: paste wingflap.scenario_format.keys_markdown() between its markers"
+        "docs/scenarios.md's key table is stale: paste wingflap.cosim.format.keys_markdown() between its markers"
 
 
 @pytest.mark.parametrize("model", build_native.available_models())
@@ -58,7 +59,7 @@ def test_docs_variables_tables_are_current(model):
     end = build_native.DOCS_END.format(model=model)
     assert _between(text, begin, end).strip("\n") == build_native.variables_markdown(model).strip("\n"), \
         f"{build_native.docs_file(model).name}: the {model} table is stale: " \
-        "run python3 -m wingflap.build_native --update-docs"
+        "run python3 -m wingflap.fmus.native --update-docs"
 
 
 def _slug(heading: str) -> str:

@@ -15,9 +15,9 @@ import math
 import numpy as np
 import pytest
 
-from wingflap import flutter as F
-from wingflap import model
-from wingflap.variables import ft_per_s
+from wingflap.physics import flutter as F
+from wingflap.physics import model
+from wingflap.declarations import ft_per_s
 
 
 def onset(crossings, mode, method):
@@ -228,7 +228,7 @@ def test_cli_bad_value_is_named(capsys):
 
 
 def test_cli_through_wingflap_command(capsys, tmp_path):
-    from wingflap import cli
+    from wingflap.cli import main as cli
     png = tmp_path / "vg.png"
     assert cli.main(["flutter", "--method", "eigen", "--plot", str(png)]) == 0
     out = capsys.readouterr().out
@@ -237,7 +237,7 @@ def test_cli_through_wingflap_command(capsys, tmp_path):
 
 
 def test_cli_refuses_set_V_and_a_plot_into_a_missing_folder(tmp_path, capsys):
-    from wingflap import flutter as F
+    from wingflap.physics import flutter as F
     assert F.main(["--set", "V=100"]) == 2
     err = capsys.readouterr().err
     assert "--set V" in err and "--vmin/--vmax" in err and len(err.strip().splitlines()) == 1
@@ -247,7 +247,7 @@ def test_cli_refuses_set_V_and_a_plot_into_a_missing_folder(tmp_path, capsys):
 
 
 def test_cli_plot_says_where_it_wrote(tmp_path, capsys):
-    from wingflap import flutter as F
+    from wingflap.physics import flutter as F
     out = tmp_path / "vg.png"
     assert F.main(["--method", "eigen", "--plot", str(out)]) == 0
     assert f"to {out}" in capsys.readouterr().out and out.stat().st_size > 10_000

@@ -1,4 +1,4 @@
-"""The FMI 3.0 FMUs (wingflap.build_fmi3, fmu_src/common/fmi3_glue.c) of every
+"""The FMI 3.0 FMUs (wingflap.fmus.fmi3, fmu_src/common/fmi3_glue.c) of every
 native model: valid, run by fmpy and fmusim (co-simulation and Model Exchange),
 and the same model as the FMI 2.0 FMU.
 
@@ -28,9 +28,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wingflap import build_fmi3, build_native, fmi_adapter, master
-from wingflap import scenario as S
-from wingflap import variables as decl
+from wingflap.fmus import fmi3 as build_fmi3, native as build_native
+from wingflap.fmi import adapter as fmi_adapter
+from wingflap.cosim import master
+from wingflap.cosim import scenario as S
+from wingflap import declarations as decl
 
 MODELS = build_native.available_models()
 TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"
@@ -149,7 +151,7 @@ def test_model_description_is_valid_and_keeps_the_fmi2_interface(both, model):
 # ------------------------------------------------------- CS: FMI 3 == FMI 2
 
 def _cs_run(cls, path, model: str):
-    """A fixed CS run through wingflap.fmi_adapter (Fmu2Slave or Fmu3Slave: the
+    """A fixed CS run through wingflap.fmi.adapter (Fmu2Slave or Fmu3Slave: the
     same calls in FMI 2.0 or 3.0 terms): the model's SETTINGS, inputs
     a + b sin(OMEGA t) with their derivatives (first-order hold) where the model
     interpolates, a tunable parameter changed half way; every Real output,

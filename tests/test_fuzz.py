@@ -4,13 +4,13 @@ checking, fuzzing).
 - Bad values: every parameter at zero, negative, NaN, +-inf and huge; inputs
   NaN/+-inf; steps of zero or negative size, off the expected communication
   point, past the declared stop time, absurdly long.  The oracle for the
-  parameters is the reference model's own check (wingflap.model.
+  parameters is the reference model's own check (wingflap.physics.model.
   check_parameters, the declaration's `check` rules): what it refuses the
   FMU must refuse with fmi2Error and a log message naming the parameter;
   what it accepts at a moderate value (e.g. K_h = 0) must simulate with
   finite outputs.  Everything runs in a subprocess with a timeout, so a
   crash or a hang fails the test.
-- valgrind memcheck, per native model (wingflap.build_native.
+- valgrind memcheck, per native model (wingflap.fmus.native.
   available_models(), each built alone): the plain C host (instantiate/free
   cycles, state get/set/serialise, reset, two instances) and the fuzz
   target's seed corpus (bad values, illegal call orders, corrupted
@@ -34,8 +34,9 @@ from pathlib import Path
 import pytest
 from raw_fmi import RawSlave
 
-from wingflap import build_native, model
-from wingflap import variables as decl
+from wingflap.fmus import native as build_native
+from wingflap.physics import model
+from wingflap import declarations as decl
 
 HERE = Path(__file__).resolve().parent
 _spec = importlib.util.spec_from_file_location("fuzzbuild", HERE / "fuzz" / "fuzzbuild.py")
@@ -202,7 +203,8 @@ def test_valgrind_host_lifecycle(native_fmu, name, tmp_path):
     twice): initialise, run, FMU-state get/set and (de)serialise, reset, run
     again, then two instances at once; 0.2 s of the plant, 0.05 s of the
     others (every call path of a run, in a few seconds)."""
-    from wingflap import check, host
+    from wingflap.check import checks as check
+    from wingflap.fmi import host
     fmu = built(native_fmu, name)
     unpacked = fuzzbuild.unpack(fmu, tmp_path / "fmu")
     spec = tmp_path / f"{name}.spec"

@@ -1,10 +1,10 @@
 """Every native FMU in independent FMI hosts, with nothing set in the environment.
 
-Per model (wingflap.build_native.available_models(), each built alone):
+Per model (wingflap.fmus.native.available_models(), each built alone):
 
 - it passes the FMU Compliance Checker (``fmuCheck -k cs``: exit 0, the -e
   log ends with "0 Error(s)"), fmusim, the FMI4j host, VDMCheck2, fmpy's
-  validation, libcosimpy and the project's C host (wingflap/host/), each run
+  validation, libcosimpy and the project's C host (wingflap/fmi/host/), each run
   with LD_PRELOAD, PYTHONPATH and PYTHONHOME removed from the environment;
 - the hosts agree: one fixed run (N steps of H from t = 0, one parameter off
   its start value and every Real input held at a non-start constant, so
@@ -34,7 +34,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wingflap import build_native, check, host
+from wingflap.fmus import native as build_native
+from wingflap.check import checks as check
+from wingflap.fmi import host
 
 MODELS = build_native.available_models()
 TOOLS = check.SHARED_TOOLS
@@ -77,7 +79,7 @@ def run_values(md) -> tuple[dict, dict]:
     One parameter: the first Real one with a non-zero start that its check
     accepts at 1.1 times the start (custom checks are not predicted: skipped).
     """
-    from wingflap import variables as decl
+    from wingflap import declarations as decl
     d = decl.declaration(md.modelName)
     inputs = {}
     for i, v in enumerate(w for w in d.by_causality("input") if w.type == "Real"):

@@ -1,7 +1,7 @@
-"""The paper's loads (wingflap.loads) and the Disturbance FMU that outputs them.
+"""The paper's loads (wingflap.physics.loads) and the Disturbance FMU that outputs them.
 
 Formulas are checked against values written out by hand from the paper's
-definition; the FMU against wingflap.loads at every communication point,
+definition; the FMU against wingflap.physics.loads at every communication point,
 including the jump at t = t_0 + r t_p (right-continuous convention), and its
 derivative outputs against finite differences of its value outputs.
 """
@@ -12,7 +12,7 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from wingflap import loads
+from wingflap.physics import loads
 
 
 def test_blast_is_a_triangle_from_P_m_to_zero():

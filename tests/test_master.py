@@ -2,9 +2,9 @@
 order, input derivatives, its two step loops (compiled and Python), atomic results,
 FMU errors and the CLI.
 
-Monolithic reference: wingflap.model's state space with the velocity-feedback law
-of wingflap.control, integrated by scipy's solve_ivp (DOP853, rtol 1e-11), the
-blast load wingflap.loads.pulse evaluated continuously. Two references:
+Monolithic reference: wingflap.physics.model's state space with the velocity-feedback law
+of wingflap.physics.control, integrated by scipy's solve_ivp (DOP853, rtol 1e-11), the
+blast load wingflap.physics.loads.pulse evaluated continuously. Two references:
 - the same sample-and-hold as the co-simulation (u_k = -K x(t_k) held over each
   step): the co-simulation must agree to the integrator's tolerance, because the
   plant FMU steps exactly (ZOH/FOH) and the load is linear in t (first-order hold);
@@ -23,9 +23,12 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from wingflap import control, loads, master, model, outputs, results, run_cli
-from wingflap import scenario as S
-from wingflap.flutter import flutter_speed
+from wingflap.physics import control, loads, model
+from wingflap.cosim import master, outputs
+from wingflap.results import run as results
+from wingflap.cli import run as run_cli
+from wingflap.cosim import scenario as S
+from wingflap.physics.flutter import flutter_speed
 
 ZETA_BETA = 0.02
 RATIO = 0.9989
@@ -127,7 +130,7 @@ def loop_dist(native_dist):
 @pytest.fixture(scope="module")
 def pythonfmu_vf(tmp_path_factory):
     """Path of the pythonfmu VelocityFeedback alone (a scenario takes it as a path)."""
-    from wingflap import build_controllers
+    from wingflap.fmus import pythonfmu as build_controllers
     return build_controllers.build_one("VelocityFeedback", tmp_path_factory.mktemp("pythonfmu"))
 
 

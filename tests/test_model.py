@@ -1,4 +1,4 @@
-"""Independent checks of the reference model (wingflap.model).
+"""Independent checks of the reference model (wingflap.physics.model).
 
 Each test computes its reference a different way from the model: potential-flow
 kinetic energy for the apparent masses, quadrature of the thin-airfoil
@@ -16,7 +16,7 @@ import pytest
 import scipy.integrate
 import scipy.linalg
 
-from wingflap import model
+from wingflap.physics import model
 
 CASES = [(-0.3, 0.7), (-0.4, 0.6), (0.1, 0.35)]     # (a = x_EA, hinge c_T from mid-chord)
 

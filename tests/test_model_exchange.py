@@ -18,14 +18,14 @@ alone by the native_fmu fixture):
   likewise;
 - the ME-CS difference of the plant falls with CVODE's tolerance (it is the
   integrator's error, not a model difference);
-- the plant's derivatives equal A x + B w of wingflap.model (numpy, an
+- the plant's derivatives equal A x + B w of wingflap.physics.model (numpy, an
   independent implementation of the state space) to 1e-12;
 - events: the Disturbance's jumps are time events at exactly t_0 and
   t_0 + r t_p (t_0 + L_g / V), with the left limit before the event and the
-  right limit after it (wingflap.loads the oracle), and fmusim steps onto
+  right limit after it (wingflap.physics.loads the oracle), and fmusim steps onto
   them; the MBB's dead zone, bang-bang sign and band kinks are located as
   state events (at every output point the ME output is exactly the law's);
-  the Actuator's mode changes are those of wingflap/actuator.py (the Python
+  the Actuator's mode changes are those of wingflap/physics/actuator.py (the Python
   reference: scipy expm + brentq) in order and at the same times to
   EVENT_TOL_S;
 - the Model Exchange state machine and FMU state: ME calls refused in a
@@ -64,8 +64,10 @@ import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2EventInfo
 
-from wingflap import actuator, build_native, check, model
-from wingflap import variables as decl
+from wingflap.physics import actuator, model
+from wingflap.fmus import native as build_native
+from wingflap.check import checks as check
+from wingflap import declarations as decl
 
 ME_MODELS = [m for m in build_native.available_models() if decl.declaration(m).model_exchange]
 TOOLS = check.SHARED_TOOLS
@@ -447,7 +449,7 @@ def random_plant_parameters(rng) -> dict:
 
 
 def test_plant_derivatives_are_A_x_plus_B_w(native_fmu, tmp_path):
-    """fmi2GetDerivatives at random states and inputs against wingflap.model's
+    """fmi2GetDerivatives at random states and inputs against wingflap.physics.model's
     A x + B w (numpy; section.c and model.py build A, B independently), to
     1e-12 of |A| |x| + |B| |w| per row; der(state.*) read with fmi2GetReal are
     the same numbers, state.* the states (wiring checks); the initial states
@@ -509,8 +511,8 @@ def test_disturbance_jumps_are_time_events_at_the_exact_time(native_fmu, tmp_pat
     t_0 and t_0 + r t_p (t_0 + L_g/V) as Python computes them; at the event
     time the outputs before the event are the left limit (the phase held),
     after it the right limit, which is what co-simulation gives at that time
-    (right-continuous); wingflap.loads is the oracle for both limits."""
-    from wingflap import loads
+    (right-continuous); wingflap.physics.loads is the oracle for both limits."""
+    from wingflap.physics import loads
     fmu = built(native_fmu, "Disturbance")
     p, _ = disturbance_cases()[case]
     outs = ["f_b", "f_b_dot", "w_G", "w_G_dot"]
@@ -569,7 +571,7 @@ def test_actuator_mode_changes_match_the_python_reference(native_fmu, tmp_path, 
     overshoot touches the position limit and leaves it at once; 20 N.m/m: on
     the limit, which it must not leave): the mode changes of fmpy's ME run
     (CVODE roots of the event indicators, the FMU's event log) are those of
-    wingflap/actuator.py, in order, at the same times to EVENT_TOL_S, and the
+    wingflap/physics/actuator.py, in order, at the same times to EVENT_TOL_S, and the
     states match it at every output point to RTOL_ME."""
     import re
     fmu = built(native_fmu, "Actuator")

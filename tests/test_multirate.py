@@ -1,9 +1,9 @@
 """Multi-rate co-simulation and computational delays against the exact sampled-data solution.
 
-Oracle (independent of the FMUs' C code and of the master): wingflap.model's state
-space discretised exactly with scipy's expm (wingflap.model.discretize) over the
+Oracle (independent of the FMUs' C code and of the master): wingflap.physics.model's state
+space discretised exactly with scipy's expm (wingflap.physics.model.discretize) over the
 controller's period T = r h and over j h for the instants between; the control law
-of wingflap.control applied at the controller instants and held:
+of wingflap.physics.control applied at the controller instants and held:
 
     x(t_k + j h) = Phi_{jh} x_k + Gamma_{jh} u_k,   j = 1..r   (x_{k+1} = Phi_T x_k + Gamma_T u_k)
     u_k = -K y(x_k)            (delay 0)
@@ -13,10 +13,10 @@ of wingflap.control applied at the controller instants and held:
 The plant FMU steps 1 ms at a time (its own exact ZOH/FOH), the controller every
 5 ms (200 Hz): the co-simulated states must equal the oracle to round-off
 (~1e-12 of each signal's peak).  The native LQR's gain is designed in C
-(fmu_src/LQR), the oracle's by scipy (wingflap.control.lqr_design): an
+(fmu_src/LQR), the oracle's by scipy (wingflap.physics.control.lqr_design): an
 independent check of the digital LQR loop too.
 
-The master's semantics (module docstring of wingflap.master): an FMU with ratio r
+The master's semantics (module docstring of wingflap.cosim.master): an FMU with ratio r
 steps in master steps k % r == 0 over r h; a receiver gets a sender's value of
 its latest communication point (a state output: y(t_j) read before the sender
 steps; a feedthrough output: read after it stepped); delay N: the value N
@@ -31,8 +31,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from wingflap import build_native, control, loads, master, model
-from wingflap import scenario as S
+from wingflap.fmus import native as build_native
+from wingflap.physics import control, loads, model
+from wingflap.cosim import master
+from wingflap.cosim import scenario as S
 from wingflap.paths import SCENARIOS
 
 H = 1e-3              # master (and plant) step, s
@@ -325,7 +327,7 @@ SHIPPED = SCENARIOS / "digital_lqr_200hz.toml"
 def test_shipped_digital_lqr_is_its_exact_sampled_data_solution(lqr_dist):
     """scenarios/digital_lqr_200hz.toml: plant at 1 kHz, LQR at 200 Hz with one sample of
     computational delay, blast load with its derivative.  Against the exact sampled-data
-    solution with the gain of wingflap.control.lqr_design (scipy), the blast entering
+    solution with the gain of wingflap.physics.control.lqr_design (scipy), the blast entering
     through the first-order hold."""
     sc = S.load(SHIPPED, dist=lqr_dist, stop=1.0)
     r = sc.fmus["ctrl"].ratio(H)

@@ -3,7 +3,7 @@ limits) against three oracles that share none of its code:
 
 (a) no limits: the textbook closed-form step and ramp responses of a second-order
     system (underdamped, critically damped, overdamped), to 1e-12 of the scale;
-(b) with limits: the Python reference wingflap.actuator (expm + brentq, its own
+(b) with limits: the Python reference wingflap.physics.actuator (expm + brentq, its own
     implementation of the same semantics) to 1e-12, and both against an
     independent hybrid simulation here: scipy.integrate.solve_ivp (DOP853,
     rtol = 1e-12, atol = 1e-12 of the scale) with terminal event functions for
@@ -25,7 +25,7 @@ import pytest
 from raw_fmi import RawSlave
 from scipy.integrate import solve_ivp
 
-from wingflap import actuator
+from wingflap.physics import actuator
 
 H = 1e-3
 WN = actuator.DEFAULTS["omega_n"]          # 2 pi 25 Hz

@@ -1,4 +1,4 @@
-"""The native Disturbance FMU (fmu_src/Disturbance) against wingflap.loads.
+"""The native Disturbance FMU (fmu_src/Disturbance) against wingflap.physics.loads.
 
 The FMU repeats loads.load_function's operations in the same order (C99, no FMA
 contraction), so the outputs of kinds 0..3 (only +, -, *, /) are compared BIT FOR
@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 from raw_fmi import RawSlave
 
-from wingflap import loads
-from wingflap import variables as decl
+from wingflap.physics import loads
+from wingflap import declarations as decl
 
 OUTS = ("f_b", "f_b_dot", "w_G", "w_G_dot")
 PARAMS = ("P_m", "t_p", "r", "w_0", "L_g", "V", "t_0")

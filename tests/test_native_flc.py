@@ -24,7 +24,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from raw_fmi import RawSlave
 
-from wingflap import control, model
+from wingflap.physics import control, model
 
 H = 1e-3                      # communication step (s)
 DEFAULT = (0.2, 0.2, 20.0)    # the declared starts of sc1 (s/m), sc2 (s/rad), sc3 (N.m/m)
@@ -329,7 +329,7 @@ def test_closed_loop_with_the_native_plant_decays(native_fmu, flc_path):
     (measured 1.36 1/s over 3..5 s): near the origin z ~ k0 (e1 + e2) + k1 sgn
     min(|e1|, |e2|) where e1, e2 have the same sign (k1 ~ 1.0, docs/models/FLC.md),
     which the axis slope does not see."""
-    from wingflap.flutter import flutter_speed
+    from wingflap.physics.flutter import flutter_speed
 
     V = flutter_speed(model.default_parameters())
     extra = {"zeta_beta": 0.02}

@@ -8,7 +8,7 @@ against its Python law and an independent closed loop.
   tests/test_native_flc.py);
 - the declared interface (units that let the plant's alpha or h/b in, not h);
 - a closed loop with the native plant against a loop written here in numpy
-  (wingflap.model's exact discretisation + the Python law): same sample-and-hold
+  (wingflap.physics.model's exact discretisation + the Python law): same sample-and-hold
   loop, independent code for plant and law.
 """
 from __future__ import annotations
@@ -18,7 +18,7 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from wingflap import control, model
+from wingflap.physics import control, model
 
 H = 1e-3
 
@@ -134,7 +134,7 @@ def test_declared_interface(fpd_path):
 
 def numpy_loop(params: dict, sc, n_steps: int):
     """The same sample-and-hold loop in numpy: u_k = fuzzy_pd_command(alpha(t_k),
-    alpha_dot(t_k)) held over the step, x_k+1 = Phi x_k + Gamma0 u_k (wingflap.model)."""
+    alpha_dot(t_k)) held over the step, x_k+1 = Phi x_k + Gamma0 u_k (wingflap.physics.model)."""
     plant = model.state_space(params)
     Phi, G0, _ = model.discretize(plant.A, plant.B, H)
     x = plant.x0.copy()
@@ -153,7 +153,7 @@ def test_closed_loop_with_the_native_plant_equals_a_numpy_loop(native_fmu, fpd_p
     (inputs up to |sc1 alpha| = 0.3: the non-linear part of the surface), 1.5 s:
     the co-simulated alpha equals the numpy loop to 1e-9 of its peak, and the
     motion decays."""
-    from wingflap.flutter import flutter_speed
+    from wingflap.physics.flutter import flutter_speed
 
     p = {"zeta_beta": 0.02}
     V = 0.9 * flutter_speed(model.parameters(p))

@@ -3,10 +3,10 @@ Lyapunov designs solved inside the FMU, the laws, redesign when V changes,
 failures, and a closed loop with the native plant.
 
 Oracles (none shares the C code): scipy.linalg.solve_continuous_are /
-solve_continuous_lyapunov on wingflap.model's matrices (control.lqr_design,
+solve_continuous_lyapunov on wingflap.physics.model's matrices (control.lqr_design,
 lyapunov_design), the same polished by one Newton (defect-correction) step whose
-Lyapunov equation scipy solves by Bartels-Stewart, wingflap.control's laws, and
-the exact sampled-data loop of wingflap.model.discretize.  Gains are compared in
+Lyapunov equation scipy solves by Bartels-Stewart, wingflap.physics.control's laws, and
+the exact sampled-data loop of wingflap.physics.model.discretize.  Gains are compared in
 the norm max_i |K_fmu,i - K_ref,i| / max_i |K_ref,i|.
 """
 from __future__ import annotations
@@ -18,8 +18,8 @@ import pytest
 import scipy.linalg
 from raw_fmi import RawSlave, fmi2Error, fmi2OK, status_of
 
-from wingflap import control, model
-from wingflap.flutter import flutter_speed
+from wingflap.physics import control, model
+from wingflap.physics.flutter import flutter_speed
 
 H = 1e-3
 PAPER = [f"x[{k}]" for k in range(1, 11)]
@@ -90,7 +90,7 @@ def polished(d: control.LQRDesign, riccati: bool) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def speeds() -> dict:
-    """Bending-torsion flutter speed V_F (m/s) of each plant set (wingflap.flutter)."""
+    """Bending-torsion flutter speed V_F (m/s) of each plant set (wingflap.physics.flutter)."""
     return {name: flutter_speed(model.parameters(**extra)) for name, extra in PLANTS.items()}
 
 
@@ -413,7 +413,7 @@ def cosim(plant_path, ctrl_path, V: float, ctrl_values: dict, n_steps: int):
 def test_native_lqr_stabilises_the_native_plant_at_the_sampled_loop_rate(lqr, plant_fmu, speeds):
     """1.05 V_F, alpha_0 = 0.01 rad, 3 s: the measured decay rate of alpha equals
     -max log|z| / H over the eigenvalues z of the exact sampled-data loop
-    Phi - Gamma0 K8 (wingflap.model.discretize, K8 = K10 P with the FMU's K)."""
+    Phi - Gamma0 K8 (wingflap.physics.model.discretize, K8 = K10 P with the FMU's K)."""
     V = 1.05 * speeds["Table 1"]
     t, a, u, K10 = cosim(plant_fmu, lqr, V, {}, 3000)
     plant = model.state_space(V=V)

@@ -1,8 +1,8 @@
 """Bad values, crafted FMU states and memory checking of every native FMU.
 
-For each model of wingflap.build_native.available_models() (built alone),
+For each model of wingflap.fmus.native.available_models() (built alone),
 the oracle being the model's declaration (wingflap/models/<Model>.toml, read
-by wingflap.variables: each parameter's ``check`` rule) and the FMI 2.0
+by wingflap.declarations: each parameter's ``check`` rule) and the FMI 2.0
 standard:
 
 - every parameter set to values its declared check refuses gives fmi2Error
@@ -53,8 +53,9 @@ from pathlib import Path
 
 import pytest
 
-from wingflap import build_native, check
-from wingflap import variables as decl
+from wingflap.fmus import native as build_native
+from wingflap.check import checks as check
+from wingflap import declarations as decl
 
 MODELS = build_native.available_models()
 fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal = range(5)
@@ -611,7 +612,7 @@ def test_valgrind_fmucheck_catches_a_memory_error(native_fmu, tmp_path):
         pytest.skip(str(e))
     import zipfile
 
-    from wingflap import host
+    from wingflap.fmi import host
     folder = host.unzip(built(native_fmu, "WingFlap"), tmp_path / "fmu")
     src = folder / "sources"
     (src / "zz_defect.c").write_text(

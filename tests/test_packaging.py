@@ -58,7 +58,7 @@ def test_a_plain_install_builds_fmus_and_runs_a_scenario_elsewhere(installed):
     py, root = installed
     work = root / "elsewhere"
     work.mkdir()
-    p = run(py, "-m", "wingflap.cli", "build", "--dist", str(work / "dist"), "--flavour", "native", cwd=work)
+    p = run(py, "-m", "wingflap.cli.main", "build", "--dist", str(work / "dist"), "--flavour", "native", cwd=work)
     assert p.returncode == 0, p.stderr[-3000:]
     fmus = sorted(x.name for x in (work / "dist").glob("*.fmu"))
     assert {"WingFlap.fmu", "VelocityFeedback.fmu", "Disturbance.fmu"} <= set(fmus)
@@ -74,7 +74,7 @@ def test_a_plain_install_builds_fmus_and_runs_a_scenario_elsewhere(installed):
     shipped = run(py, "-c", "from wingflap.paths import SCENARIOS; print(SCENARIOS)", cwd=work).stdout.strip()
     scenario = work / "fig02.toml"
     shutil.copy(Path(shipped) / "fig02_blast_velocity_feedback.toml", scenario)
-    p = run(py, "-m", "wingflap.cli", "run", str(scenario), "--dist", str(work / "dist"), "--stop", "0.05",
+    p = run(py, "-m", "wingflap.cli.main", "run", str(scenario), "--dist", str(work / "dist"), "--stop", "0.05",
             "--workers", "1", "--out", str(work / "out"), cwd=work)
     assert p.returncode == 0, p.stderr[-3000:]
     summary = json.loads((work / "out" / "summary.json").read_text())
@@ -86,6 +86,6 @@ def test_a_missing_fmu_names_the_command_that_builds_it(installed):
     work = root / "nothing_built"
     work.mkdir()
     shipped = run(py, "-c", "from wingflap.paths import SCENARIOS; print(SCENARIOS)", cwd=work).stdout.strip()
-    p = run(py, "-m", "wingflap.cli", "run", str(Path(shipped) / "fig03_step_pulse_open_loop.toml"),
+    p = run(py, "-m", "wingflap.cli.main", "run", str(Path(shipped) / "fig03_step_pulse_open_loop.toml"),
             "--dist", str(work / "dist"), cwd=work)
     assert p.returncode == 2 and "build it with" in p.stderr and "Traceback" not in p.stderr, p.stderr

@@ -27,9 +27,10 @@ from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from wingflap import build_native, model
-from wingflap import host as harness
-from wingflap import variables as decl
+from wingflap.fmus import native as build_native
+from wingflap.physics import model
+from wingflap.fmi import host as harness
+from wingflap import declarations as decl
 
 FT = decl.us_units()["ft"]
 V_FLUTTER = 423.6 * FT          # bending-torsion flutter at Table 1 (physics notes)
@@ -474,7 +475,7 @@ def _mkdir(p: Path) -> Path:
 def test_docs_contain_the_generated_variables_table():
     text = build_native.docs_file("WingFlap").read_text()
     assert build_native.variables_markdown("WingFlap") in text, \
-        "docs/fmu.md is stale: run python -m wingflap.build_native --update-docs"
+        "docs/fmu.md is stale: run python -m wingflap.fmus.native --update-docs"
 
 
 # ----------------------------------------------------------------- build

@@ -17,9 +17,9 @@ from fmpy import read_model_description
 from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2StepFinishedTYPE)
 
-from wingflap import model
-from wingflap import host as harness
-from wingflap import variables as decl
+from wingflap.physics import model
+from wingflap.fmi import host as harness
+from wingflap import declarations as decl
 
 OK, ERROR = 0, 3
 CS, ME = 1, 0

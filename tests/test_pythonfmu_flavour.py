@@ -19,8 +19,9 @@ import scipy.linalg
 from fmpy import read_model_description
 from test_controllers import Fmu
 
-from wingflap import build_controllers, model
-from wingflap import variables as decl
+from wingflap.fmus import pythonfmu as build_controllers
+from wingflap.physics import model
+from wingflap import declarations as decl
 from wingflap.paths import REPO
 
 NAMES = tuple(build_controllers.FMUS)
@@ -56,7 +57,7 @@ def test_interface_is_the_native_one(pythonfmu_dist, name, tmp_path):
     type, unit, display unit, exact start, description, output dependencies,
     InitialUnknowns, unit definitions, default experiment) equals the one
     build_native writes for the native FMU (generated, not compiled)."""
-    from wingflap import build_native
+    from wingflap.fmus import native as build_native
 
     xml = tmp_path / "modelDescription.xml"
     xml.write_text(build_native.model_description_xml(name, sources=["model.c"]))
@@ -77,7 +78,7 @@ def test_fmu_bundles_the_declarations_it_reads(pythonfmu_dist, name):
         files = set(z.namelist())
     assert f"resources/wingflap/models/{name}.toml" in files
     assert {"resources/wingflap/models/units.toml", "resources/wingflap/models/WingFlap.toml",
-            "resources/fmu_common.py", "resources/wingflap/variables.py"} <= files
+            "resources/fmu_common.py", "resources/wingflap/declarations.py"} <= files
 
 
 @pytest.mark.parametrize("edit, message", [
@@ -89,7 +90,7 @@ def test_fmu_bundles_the_declarations_it_reads(pythonfmu_dist, name):
 def test_repair_refuses_a_description_that_is_not_the_declared_one(pythonfmu_dist, edit, message):
     """The build's check of a slave's registration against its declaration fires (on
     the built VelocityFeedback's description, edited as a wrong registration would)."""
-    from wingflap.fmu_description import repair
+    from wingflap.fmus.description import repair
     with zipfile.ZipFile(pythonfmu_dist / "VelocityFeedback.fmu") as z:
         xml = z.read("modelDescription.xml").decode()
     assert repair(xml, model="VelocityFeedback")       # as built: accepted
@@ -101,7 +102,7 @@ def test_repair_refuses_a_description_that_is_not_the_declared_one(pythonfmu_dis
 def _care_gain(p: dict, r_u: float = 1e-6) -> tuple:
     """K8 = R^-1 B8' X of the CARE on the 8 aeroelastic states with Q8 = P8' Q10 P8,
     Q10 = diag(0, 0, 0, 1, 1, 1, 0, 0, 0, 0) (q_disp = 1 on the paper's x[4..6]),
-    straight from scipy (not wingflap.control); and P8, the paper map x10 = P8 x8."""
+    straight from scipy (not wingflap.physics.control); and P8, the paper map x10 = P8 x8."""
     plant = model.state_space(p)
     A8, B8 = plant.A[:8, :8], plant.B[:8, 0]
     P8 = model.paper_state_matrix(plant.params)[:, :8]
@@ -242,12 +243,12 @@ def test_template_in_a_scenario_with_the_native_plant_is_the_sampled_data_loop(t
                                                                                  tmp_path):
     """The template (u = -k alpha_dot, k = 5 N.m.s/(m.rad)) referenced by path in a
     scenario file, with the native plant at the flutter speed (2 % flap damping:
-    the open loop is neutral), run by wingflap.master. Oracle: the exact
+    the open loop is neutral), run by wingflap.cosim.master. Oracle: the exact
     sampled-data loop of the Python model, x+ = (Phi - Gamma0 k c') x with c' the
     plant's alpha_dot output row and Phi, Gamma0 the exact zero-order-hold
     discretisation (scipy expm), started from the plant's initial state."""
-    from wingflap import master, scenario
-    from wingflap.flutter import flutter_speed
+    from wingflap.cosim import master, scenario
+    from wingflap.physics.flutter import flutter_speed
 
     k, stop = 5.0, 6.0
     V = flutter_speed(model.parameters(zeta_beta=0.02))

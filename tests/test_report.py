@@ -10,9 +10,10 @@ import re
 import numpy as np
 import pytest
 
-from wingflap import cli as wingflap_cli
-from wingflap import master, model
-from wingflap import scenario as S
+from wingflap.cli import main as wingflap_cli
+from wingflap.cosim import master
+from wingflap.physics import model
+from wingflap.cosim import scenario as S
 from wingflap import units as U
 from wingflap.paths import SCENARIOS
 from wingflap.report import checks, main, runs

@@ -19,8 +19,9 @@ import math
 import numpy as np
 import pytest
 
-from wingflap import control, flutter, master, model
-from wingflap import scenario as S
+from wingflap.physics import control, flutter, model
+from wingflap.cosim import master
+from wingflap.cosim import scenario as S
 from wingflap.report import digital_linear as DL
 from wingflap.report import digital_runs as R
 from wingflap.report import digital_study as St
@@ -169,7 +170,7 @@ def test_section_builds_and_renders(native_dist, tmp_path, monkeypatch):
     """The section end to end on tiny grids (wiring: build, tables, plots, Markdown, HTML, JSON)."""
     from wingflap.report import render, section_digital
     from wingflap.report.context import Context
-    from wingflap.results import write_json
+    from wingflap.results.run import write_json
     folder = native_dist(["WingFlap", "VelocityFeedback", "LQR", "MBB", "FuzzyPD", "Actuator"])
     tiny = St.Grids((100.0, 1000.0), (25.0,), (1000.0,), (0,), ((1000.0, 0, 25.0),), (0.9, 1.0, 1.05), 1, 11)
     monkeypatch.setattr(St, "grids", lambda quick: tiny)

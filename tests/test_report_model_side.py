@@ -1,12 +1,12 @@
 """The report's model-side numbers (wingflap.report.linear, .runs, .studies) against
-independent results: closed forms, wingflap.flutter, scipy's eigenvalues of the
+independent results: closed forms, wingflap.physics.flutter, scipy's eigenvalues of the
 sampled loop, the statics of a spring."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from wingflap import control, flutter, model
+from wingflap.physics import control, flutter, model
 from wingflap import units as U
 from wingflap.report import linear, runs, studies
 
@@ -15,7 +15,7 @@ V_F = flutter.flutter_speed(P0)
 
 
 def test_eigen_boundary_of_the_open_loop_is_V_F():
-    # the boundary search with K = 0 lands on wingflap.flutter's V_F (independent code)
+    # the boundary search with K = 0 lands on wingflap.physics.flutter's V_F (independent code)
     k = linear.eigen_boundary(lambda V: np.zeros(model.N_STATES), V_F, lo=0.8, hi=1.2, n=9)
     assert k == pytest.approx(1.0, abs=1e-4)
     K = control.velocity_feedback_gain(6.0, 6.0)

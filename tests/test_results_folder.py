@@ -17,7 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from wingflap import result_files, scenario, sweep
+from wingflap.results import files as result_files
+from wingflap.cosim import scenario, sweep
 
 MODELS = ["WingFlap", "VelocityFeedback", "Disturbance"]
 
@@ -100,7 +101,7 @@ def test_out_naming_a_file_is_refused_before_running(tmp_path, dist):
     target = tmp_path / "taken"
     target.write_text("mine")
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-m", "wingflap.cli", "run", str(write(tmp_path, num=2, stop=2.0)),
+    p = subprocess.run([sys.executable, "-m", "wingflap.cli.main", "run", str(write(tmp_path, num=2, stop=2.0)),
                         "--out", str(target), "--dist", str(dist), "--workers", "1"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, p.stderr
@@ -111,7 +112,7 @@ def test_out_naming_a_file_is_refused_before_running(tmp_path, dist):
 
 
 def test_summary_and_terminal_show_display_units(tmp_path, dist, capsys):
-    from wingflap import run_cli
+    from wingflap.cli import run as run_cli
     out = tmp_path / "out"
     assert run_cli.main([str(write(tmp_path, num=2)), "--out", str(out), "--dist", str(dist),
                          "--workers", "1", "--no-plot"]) == 0
@@ -132,7 +133,8 @@ def test_summary_and_terminal_show_display_units(tmp_path, dist, capsys):
 def test_ctrl_c_while_a_run_is_written_keeps_whole_runs_only(tmp_path, dist, monkeypatch):
     """CI caught a kept folder with 3 CSVs and runs_done = 2: Ctrl-C came between a
     run's CSV and its JSON. That run's files go; the note and the files agree."""
-    from wingflap import outputs, result_files
+    from wingflap.cosim import outputs
+    from wingflap.results import files as result_files
     real, calls = result_files.write_json, []
 
     def interrupted_at_the_second_run(path, doc):
@@ -155,7 +157,7 @@ def test_workers_are_born_ignoring_ctrl_c():
     """A worker still importing when Ctrl-C reaches the process group must not print a
     traceback (CI caught one): the SIGINT disposition is SIG_IGN from the spawn on."""
     from multiprocessing import get_context
-    from wingflap import sweep
+    from wingflap.cosim import sweep
     with sweep._children_ignore_sigint():
         pool = get_context("spawn").Pool(1)
     try:
@@ -172,7 +174,7 @@ def test_interrupt_keeps_the_old_results_and_the_finished_runs(tmp_path, dist, s
     out.mkdir()
     (out / "old.txt").write_text("previous result set")
     text = write(tmp_path, num=12, stop=1.0)
-    child = subprocess.Popen([sys.executable, "-m", "wingflap.cli", "run", str(text), "--out", str(out),
+    child = subprocess.Popen([sys.executable, "-m", "wingflap.cli.main", "run", str(text), "--out", str(out),
                               "--dist", str(dist), "--workers", "2", "--no-plot"],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                              start_new_session=True)     # its own process group, like a terminal's job

@@ -10,10 +10,10 @@ import textwrap
 
 import pytest
 
-from wingflap import scenario as S
+from wingflap.cosim import scenario as S
 from wingflap import units as U
-from wingflap.flutter import flutter_speed
-from wingflap.variables import us_units
+from wingflap.physics.flutter import flutter_speed
+from wingflap.declarations import us_units
 
 FT = us_units()["ft"]
 LBF = us_units()["lbf"]
@@ -214,7 +214,7 @@ def test_algebraic_loop_is_refused(tmp_path, dist):
     depends on the inputs -> controller) cannot be ordered: refused before running."""
     from dataclasses import replace
 
-    from wingflap import master
+    from wingflap.cosim import master
 
     sc = S.load(write(tmp_path, GOOD), dist=dist)
     assert master.step_order(sc) == ["ctrl", "plant", "load"]

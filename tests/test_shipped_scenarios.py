@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wingflap import run_cli, sweep
-from wingflap import scenario as S
+from wingflap.cli import run as run_cli
+from wingflap.cosim import sweep
+from wingflap.cosim import scenario as S
 from wingflap.paths import SCENARIOS
 
 FILES = sorted(SCENARIOS.glob("*.toml"))

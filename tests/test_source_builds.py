@@ -1,7 +1,7 @@
 """Every native FMU's sources/ builds anywhere, and the binaries need nothing
 but the C library.
 
-Per model (wingflap.build_native.available_models(), each built alone by the
+Per model (wingflap.fmus.native.available_models(), each built alone by the
 native_fmu fixture):
 
 - the binary that build_native made, and each binary rebuilt from the FMU's
@@ -52,8 +52,9 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from wingflap import build_native, check
-from wingflap import host as harness
+from wingflap.fmus import native as build_native
+from wingflap.check import checks as check
+from wingflap.fmi import host as harness
 
 MODELS = build_native.available_models()
 VARIANTS = ("cc-fmpy", "cc-fmi2.0.0", "cmake")   # cmake, the slowest, last

@@ -31,7 +31,10 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from wingflap import build_native, flutter, master, model, scenario, ssp
+from wingflap.fmus import native as build_native
+from wingflap.physics import flutter, model
+from wingflap.cosim import master, scenario
+from wingflap.ssp import export as ssp
 
 STEP = 1e-3
 STOP = 2.0          # s: a blast of 0.05 s, then two seconds of response
@@ -223,7 +226,7 @@ def test_failed_export_leaves_no_file(tmp_path, dist):
 def test_cli_exports_one_variant_and_names_the_choices(tmp_path, dist, capsys, monkeypatch):
     """Cases x sweep -> the command asks for --variant, listing the runs; what SSP cannot
     carry (input derivatives) is said, not silently lost."""
-    from wingflap import cli
+    from wingflap.cli import main as cli
     monkeypatch.setenv("WINGFLAP_DIST", str(dist))
     text = scenario_text(controlled=True).replace(
         'to = "plant.f_b"', 'to = "plant.f_b"\nderivative = "load.f_b_dot"')

@@ -2,7 +2,7 @@
 
 FMI 2.0.4, section 4.2.4 (state machine of calling sequence from master to
 slave) lists in which states each function may be called.  For every native
-model (wingflap.build_native.available_models(), each built alone) and every
+model (wingflap.fmus.native.available_models(), each built alone) and every
 (state, function) pair the table forbids, the FMU must return fmi2Error
 and log a message naming the function; afterwards fmi2Reset (allowed in
 every state, including the error state) must bring the instance back, and a
@@ -26,7 +26,7 @@ import pytest
 
 from raw_fmi import H, STATES, RawSlave, fmi2Error, fmi2OK, status_of
 
-from wingflap import build_native
+from wingflap.fmus import native as build_native
 
 MODELS = build_native.available_models()
 

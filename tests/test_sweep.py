@@ -18,8 +18,8 @@ import time
 import numpy as np
 import pytest
 
-from wingflap import scenario as S
-from wingflap import sweep
+from wingflap.cosim import scenario as S
+from wingflap.cosim import sweep
 
 TEXT = """
 name = "sweep_test"

@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wingflap import build_native
+from wingflap.fmus import native as build_native
 
 WF_MATH = build_native.FMU_SRC / "common" / "wf_math.c"
 FUNCS = ("sqrt", "exp", "cos", "sin", "acos")

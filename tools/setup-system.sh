@@ -3,6 +3,10 @@
 # missing and upgrades nothing (quiet: one line per thing it does):
 #  - clang with libFuzzer (Debian's clang + libclang-rt-14-dev) for the fuzz tests;
 #  - valgrind (memcheck of the FMUs in their hosts), when the image lacks it;
+#  - the cross compilers and the hosts that run their binaries: mingw-w64 and
+#    wine64 (the win64 / x86_64-windows binaries), gcc-aarch64-linux-gnu and
+#    qemu-user (the aarch64-linux binaries);
+#  - libtbb12, which ecospy's engine library (the SSP test's ecos) links;
 #  - VDMCheck2 (INTO-CPS FMI 2.0 checker) fetched from Maven Central with mvn, cached.
 # gcc, cmake, mvn and the JDK come with the machine image.
 #
@@ -23,6 +27,11 @@ if ! ls /usr/lib/llvm-*/lib/clang/*/lib/linux/libclang_rt.fuzzer-x86_64.a >/dev/
     missing+=(libclang-rt-14-dev)
 fi
 command -v valgrind >/dev/null 2>&1 || missing+=(valgrind)
+command -v x86_64-w64-mingw32-gcc >/dev/null 2>&1 || missing+=(gcc-mingw-w64-x86-64)
+[ -x /usr/lib/wine/wine64 ] || command -v wine64 >/dev/null 2>&1 || missing+=(wine64)
+command -v aarch64-linux-gnu-gcc >/dev/null 2>&1 || missing+=(gcc-aarch64-linux-gnu)
+command -v qemu-aarch64 >/dev/null 2>&1 || missing+=(qemu-user)
+ls /usr/lib/x86_64-linux-gnu/libtbb.so.12* >/dev/null 2>&1 || missing+=(libtbb12)
 
 if [ ${#missing[@]} -gt 0 ]; then
     if [ "$(id -u)" != 0 ] || ! command -v apt-get >/dev/null 2>&1; then
@@ -57,5 +66,5 @@ if [ ${#missing[@]} -gt 0 ]; then
     fi
 fi
 
-jar=$(bash wingflap/host/vdmcheck.sh)
+jar=$(bash wingflap/fmi/host/vdmcheck.sh)
 log "VDMCheck2 at $jar"

@@ -12,10 +12,10 @@ reached lazily from here:
 __version__ = "0.1.0"
 
 _API = {
-    "scenario_from_dict": ("wingflap.scenario", "from_dict"),
-    "load_scenario": ("wingflap.scenario", "load"),
-    "run": ("wingflap.master", "run"),
-    "run_all": ("wingflap.sweep", "run_all"),
+    "scenario_from_dict": ("wingflap.cosim.scenario", "from_dict"),
+    "load_scenario": ("wingflap.cosim.scenario", "load"),
+    "run": ("wingflap.cosim.master", "run"),
+    "run_all": ("wingflap.cosim.sweep", "run_all"),
 }
 
 

@@ -39,6 +39,17 @@ def require(folder: Path, what: str) -> Path:
     return folder
 
 
+FLAVOURS = {"native": "", "pythonfmu": "pythonfmu", "fmi3": "fmi3"}   # flavour -> subfolder of dist/
+
+
+def flavour_dir(flavour: str = "native", dist: Path | None = None) -> Path:
+    """The folder of one flavour's FMUs (under ``dist``, default dist_dir())."""
+    if flavour not in FLAVOURS:
+        raise ValueError(f"unknown flavour {flavour!r} (one of {', '.join(FLAVOURS)})")
+    base = Path(dist or dist_dir())
+    return base / FLAVOURS[flavour] if FLAVOURS[flavour] else base
+
+
 def dist_dir() -> Path:
     """Output folder of build_fmu.py: $WINGFLAP_DIST, else dist/ in the checkout when
     running from one, else dist/ in the current folder."""

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import control, model
+from wingflap.physics import control, model
 from . import linear
 from .signals import NEUTRAL_RATE, STABLE_RATE
 

@@ -84,7 +84,7 @@ def build(ctx: Context) -> dict:
     (ctx.out / "index.html").write_text(render.render("html", page), encoding="utf-8")
     data = {"quick": ctx.quick, "stop_override_s": ctx.stop, "timings_s": ctx.timings,
             **{s.id: s.data for s in sections}}
-    from ..results import write_json
+    from wingflap.results.run import write_json
     write_json(ctx.out / "report.json", data)
     return data
 
@@ -117,9 +117,9 @@ def main(argv=None) -> int:
         print(f"wingflap report: {n} quotes checked against {args.paper}")
     workers = args.workers if args.workers is not None else (1 if args.quick else None)
     ctx = Context(out=args.out, quick=args.quick, stop=args.stop, dist=args.dist, workers=workers)
-    from .. import flutter
-    from ..master import RunError
-    from ..scenario import ScenarioError
+    from wingflap.physics import flutter
+    from wingflap.cosim.master import RunError
+    from wingflap.cosim.scenario import ScenarioError
     from .mathsvg import MathError
     try:
         with one_blas_thread():   # small matrices: threads only cost (digital_linear.one_blas_thread)

@@ -6,7 +6,7 @@ The disturbance is Figs. 12-13's: the step pulse P_m = 1 lbf/ft about its static
 equilibrium (the free response from h_0 = -P_m/K_h), so that a bounded law is not
 spent holding the static deflection.  The laws carry the settings of the figures,
 read from their scenario files (one source for each number).  Scenarios are built
-as dictionaries (``wingflap.scenario.from_dict``).
+as dictionaries (``wingflap.cosim.scenario.from_dict``).
 """
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-from .. import control, model
-from .. import scenario as S
+from wingflap.physics import control, model
+from wingflap.cosim import scenario as S
 from . import linear, runs, signals
 
 SPEEDS = (0.9, 1.0, 1.0219)

@@ -1,10 +1,10 @@
 """The exact sampled-data loop of a digital controller: the oracle of the digital-loop
 section (numpy/scipy only; no FMU, no master).  SI; rates in 1/s, speeds V/V_F.
 
-The loop. The plant's 8 aeroelastic states (wingflap.model.state_space: the two
+The loop. The plant's 8 aeroelastic states (wingflap.physics.model.state_space: the two
 Kussner states are driven only by gusts and feed nothing back, so they change no
 closed-loop eigenvalue), optionally in series with the flap servo's linear
-second-order dynamics (wingflap.actuator, its position and rate limits OFF: a
+second-order dynamics (wingflap.physics.actuator, its position and rate limits OFF: a
 linear analysis; u'' = omega_n^2 (u_c - u) - 2 zeta omega_n u'), form one
 continuous system z' = A z + B u_c.  A controller of period T samples the plant
 at t_j = j T and computes u_j = -K x(t_j); the command that acts over
@@ -21,7 +21,7 @@ co-simulation's envelope growth rate).
 
 The co-simulation couples actuator and plant at the master step h (1 ms) with
 the plant's first-order hold of the actuator's (u, u') at the step's start
-(wingflap.master: act.u -> plant.u with derivative act.u_dot), which is not the
+(wingflap.cosim.master: act.u -> plant.u with derivative act.u_dot), which is not the
 exact continuous coupling. ``loop_matrix(..., coupled_at=h)`` gives that
 discretisation exactly too, so that the difference between the two is a number
 (docs/report-digital-notes.md), not a guess.
@@ -44,7 +44,7 @@ import scipy.linalg
 import scipy.optimize
 import threadpoolctl
 
-from .. import control, model
+from wingflap.physics import control, model
 
 N_AERO = 8
 
@@ -114,7 +114,7 @@ def zoh(A, B, T):
 def _coupled(params, servo: Servo, T: float, h: float):
     """(Phi, Gamma) over T of plant and servo coupled as the master does at step h:
     each h the plant gets the servo's (u, u') at the step's start, first-order hold
-    (wingflap.model.discretize), the servo the held command."""
+    (wingflap.physics.model.discretize), the servo the held command."""
     r = T / h
     if abs(r - round(r)) > 1e-9 * max(1.0, r) or round(r) < 1:
         raise ValueError(f"the controller period {T} s is not a whole multiple of the master step {h} s")

@@ -1,4 +1,4 @@
-"""The digital-loop section's figures (matplotlib, wingflap.plots' conventions: units
+"""The digital-loop section's figures (matplotlib, wingflap.results.plots' conventions: units
 on every axis, legends right of the panels, PNG written atomically).
 
 One panel per law.  Lines: the eigenvalue boundary of the exact sampled-data
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..result_files import atomic_path
+from wingflap.results.files import atomic_path
 from .digital_study import HI, LO
 
 _STYLES = {0: "-", 1: "--", 2: ":"}

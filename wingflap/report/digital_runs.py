@@ -6,7 +6,7 @@ equilibrium), 1 ms master step, with
 
 * the controller at its own communication step T = 1/f_s (``[fmu.ctrl] step``, a
   whole number of master steps: 50 Hz-1 kHz are 20-1 ms), reading the plant at
-  t_j and holding its command over [t_j, t_j+1) (wingflap.master);
+  t_j and holding its command over [t_j, t_j+1) (wingflap.cosim.master);
 * the computational delay as ``delay = d`` on the connection out of the controller
   (ctrl.u -> plant.u, or ctrl.u -> act.u_c): the command of t_j-d;
 * optionally the Actuator FMU (act.u -> plant.u with act.u_dot as its derivative),
@@ -17,7 +17,7 @@ Boundary (``search``): every point runs the speeds of a grid in ascending order
 until its first unstable one (signals.is_stable_all on alpha and beta: the
 comparison's sweep criterion), then bisects between the last stable grid speed
 and it.  Runs go in rounds, all points of a round in one sweep
-(wingflap.sweep.run_variants).  The eigenvalues are not used to find a boundary,
+(wingflap.cosim.sweep.run_variants).  The eigenvalues are not used to find a boundary,
 only (``overflow_stop``) to cut a run whose linear loop would grow past the range
 of doubles before its end (the plant FMU then refuses a non-finite output).
 """
@@ -28,8 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import actuator, control, model
-from .. import scenario as S
+from wingflap.physics import actuator, control, model
+from wingflap.cosim import scenario as S
 from . import comparison, digital_linear as DL, linear, signals
 
 MASTER_STEP = 1e-3                     # s: the plant's (and the servo's) step, as every figure's
@@ -158,7 +158,7 @@ def classify(res) -> dict:
 
 def _run_round(jobs, V_F, stop, dist, workers, spec):
     """jobs: [(point index, (law, setup), k)] -> [(point index, k, run record)]."""
-    from .. import sweep
+    from wingflap.cosim import sweep
     built = [variant(law, spec[law], setup, k, V_F, stop, dist) for _, (law, setup), k in jobs]
     # a round of a few dozen 10 s runs (~0.04 s each) takes less in this process than
     # spawning workers (~2 s): use them only for big rounds

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import model
+from wingflap.physics import model
 from . import digital_linear as DL
 from . import digital_runs as R
 from .linear import PLANT_ZETA_BETA

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import math
 
-from .. import model
-from .. import units as U
+from wingflap.physics import model
+from wingflap import units as U
 from . import doc, linear, studies
 from .checks import fmt
 from .linear import PLANT_ZETA_BETA
@@ -16,7 +16,7 @@ from .linear import PLANT_ZETA_BETA
 def static_text(speeds, distribution: int, P_m: float) -> tuple:
     """(why-text, data) of the static response to a constant pulse load P_m (N/m)
     at the speeds (V/V_F), and the slowest mode's rate there."""
-    from .. import flutter
+    from wingflap.physics import flutter
     p0 = model.parameters(zeta_beta=PLANT_ZETA_BETA, f_b_distribution=distribution)
     V_F = flutter.flutter_speed(p0)
     st = [linear.static_response(dict(p0, V=k * V_F), P_m) for k in speeds]

@@ -3,7 +3,7 @@
 The verdicts rest on growth rates measured from time series
 (:mod:`wingflap.report.signals`); this module gives the independent number they are
 checked against: max Re(lambda) of the closed loop A - B K of the 8 aeroelastic
-states (wingflap.model, wingflap.control), for
+states (wingflap.physics.model, wingflap.physics.control), for
 
 * open loop (K = 0), velocity feedback, the unbounded LQR: linear everywhere;
 * the clipped LQR and the MBB's linear band: linear while |u| < u_max (the MBB's
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import control, model
+from wingflap.physics import control, model
 
 PLANT_ZETA_BETA = 0.02       # the figure scenarios' plant (docs/scenarios.md)
 
@@ -36,7 +36,7 @@ def param(inst, name: str) -> float:
 
 
 def plant_params(inst) -> dict:
-    """The wingflap.model parameters of a WingFlap (or LQR/MBB: the plant block) instance."""
+    """The wingflap.physics.model parameters of a WingFlap (or LQR/MBB: the plant block) instance."""
     return model.parameters({k: float(v) for k, v in inst.parameters.items() if k in model.PARAMETER_NAMES})
 
 
@@ -129,7 +129,7 @@ def eigen_boundary(K_of_V, V_F: float, lo=0.5, hi=2.5, n=201, sampled_h: float |
 
 
 def two_gain_K(names, gains) -> np.ndarray:
-    """u = -(g1 x_a + g2 x_b) on two plant states (wingflap.model.STATE_NAMES)."""
+    """u = -(g1 x_a + g2 x_b) on two plant states (wingflap.physics.model.STATE_NAMES)."""
     K = np.zeros(model.N_STATES)
     for n, g in zip(names, gains):
         K[model.STATE_NAMES.index(n)] += g

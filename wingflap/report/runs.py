@@ -1,7 +1,7 @@
 """Running scenarios for the report and measuring each run (SI; rates in 1/s).
 
 Scenarios come from the shipped files (``wingflap.paths.SCENARIOS``) or are built
-in code with ``wingflap.scenario.from_dict`` (the same checks as a file); no
+in code with ``wingflap.cosim.scenario.from_dict`` (the same checks as a file); no
 scenario text is written anywhere.  Runs are found by their exact (case label,
 sweep value as written) pair, never by parts of a label.
 
@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import scenario as S
+from wingflap.cosim import scenario as S
 from ..paths import SCENARIOS
 from . import linear, signals
 
@@ -59,8 +59,8 @@ def load(stem: str, dist, stop=None, change=None):
 
 
 def run_all(variants: list, workers) -> list:
-    """RunResults of concrete scenarios, in order (wingflap.sweep)."""
-    from .. import sweep
+    """RunResults of concrete scenarios, in order (wingflap.cosim.sweep)."""
+    from wingflap.cosim import sweep
     return sweep.run_variants(variants, workers=workers, desc="report")
 
 

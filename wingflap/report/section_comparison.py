@@ -1,7 +1,7 @@
 """Section: the controller comparison (wingflap.report.comparison) on one page."""
 from __future__ import annotations
 
-from ..variables import ft_per_s
+from wingflap.declarations import ft_per_s
 from . import comparison as K
 from . import doc, studies
 from .checks import fmt
@@ -23,7 +23,7 @@ def build(ctx) -> doc.Section:
         rows = K.table(ctx.compare_stop, ctx.dist, ctx.workers, spec)
     with ctx.timed("eigen_boundaries_s"):
         lin = K.eigen_boundaries(V_F, ctx.quick, spec)
-        from .. import model
+        from wingflap.physics import model
         from .linear import PLANT_ZETA_BETA
         rate_limit = studies.highest_speed_two_gains(model.parameters(zeta_beta=PLANT_ZETA_BETA), V_F,
                                                      studies.RATE_PAIR, steps=5 if ctx.quick else 10)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 
-from .. import actuator
+from wingflap.physics import actuator
 from ..paths import REPO
 from . import doc
 from . import digital_plots as P

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import re
 
-from .. import units as U
-from ..plots import plot_runs
+from wingflap import units as U
+from wingflap.results.plots import plot_runs
 from . import checks as C
 from . import doc, extras, linear, paper, runs, studies
 from .figures import FIGURES

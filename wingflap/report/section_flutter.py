@@ -1,9 +1,9 @@
-"""Section: the flutter analysis of Table 1 (wingflap.flutter): every crossing by
+"""Section: the flutter analysis of Table 1 (wingflap.physics.flutter): every crossing by
 both methods, the V-g plot, p-k against the eigenvalues, the paper's 457 ft/s."""
 from __future__ import annotations
 
-from .. import flutter, model
-from ..variables import ft_per_s
+from wingflap.physics import flutter, model
+from wingflap.declarations import ft_per_s
 from . import doc, paper
 from .linear import PLANT_ZETA_BETA
 
@@ -50,7 +50,7 @@ def build(ctx) -> doc.Section:
     ctx.found["V_F"] = fa["V_F_plant"]
     ctx.found["flutter"] = fa
     s = doc.Section("flutter", "Flutter analysis of Table 1", data=fa)
-    s.add(doc.p("Computed by `wingflap.flutter` (`wingflap flutter`): **eigen** = eigenvalues of the 8 "
+    s.add(doc.p("Computed by `wingflap.physics.flutter` (`wingflap flutter`): **eigen** = eigenvalues of the 8 "
                 "aeroelastic states of the time-domain model (Wagner's function as the paper's two-term Jones "
                 "fit, its Eq. 18); **pk** = the p-k method with the exact Theodorsen function C(k). Every "
                 "crossing of Re p = 0 by every mode, refined to 1e-5 m/s. Structural damping 0 unless stated. "

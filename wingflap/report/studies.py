@@ -8,7 +8,7 @@
   figure's deviation (bisection on co-simulated runs).
 
 Scenarios are the figure's shipped file changed as dictionaries
-(``wingflap.scenario.from_dict``).
+(``wingflap.cosim.scenario.from_dict``).
 """
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ import math
 
 import numpy as np
 
-from .. import control, model
-from .. import scenario as S
+from wingflap.physics import control, model
+from wingflap.cosim import scenario as S
 from ..paths import SCENARIOS
 from . import linear, runs, signals
 
