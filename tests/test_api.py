@@ -31,7 +31,9 @@ def test_the_readme_example_runs(example, native_dist, tmp_path):
 
 def test_results_as_arrays_and_records(native_dist):
     import os
+
     import numpy as np
+
     import wingflap
     os.environ["WINGFLAP_DIST"] = str(native_dist(["WingFlap", "VelocityFeedback"]))
     try:
@@ -61,3 +63,51 @@ def test_results_as_arrays_and_records(native_dist):
     else:
         df = res.to_dataframe()
         assert list(df.columns) == ["plant.alpha", "ctrl.u"] and df.attrs["units"]["ctrl.u"] == "N.m/m"
+
+
+# ------------------------------------------------------------------ the one command line
+
+def _wingflap(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "wingflap", *args], capture_output=True, text=True, timeout=120, **kw)
+
+
+def test_version_is_the_distributions_one_source():
+    import tomllib
+    from importlib.metadata import version
+
+    import wingflap
+    declared = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"]
+    assert version("wingflap") == declared == wingflap.__version__
+    p = _wingflap("--version")
+    assert (p.returncode, p.stdout, p.stderr) == (0, f"wingflap {declared}\n", "")
+
+
+def test_bare_wingflap_is_a_usage_error_and_help_is_not():
+    p = _wingflap()
+    assert p.returncode == 2 and p.stdout == "" and p.stderr.startswith("usage: wingflap COMMAND")
+    p = _wingflap("--help")
+    assert p.returncode == 0 and p.stdout.startswith("usage: wingflap COMMAND") and p.stderr == ""
+    for command in ("run", "flutter", "build", "check", "report", "export-ssp"):
+        assert f"  {command} " in p.stdout, command
+    p = _wingflap("fluter")
+    assert p.returncode == 2 and "unknown command 'fluter'" in p.stderr
+
+
+def test_every_command_answers_help_from_its_cli_module():
+    from wingflap.cli import main as cli
+    for name in cli.COMMANDS:
+        module = cli._module(name)
+        if module is None:
+            continue
+        p = _wingflap(name, "--help")
+        assert p.returncode == 0 and f"wingflap {name}" in p.stdout.replace("python build_fmu.py", "wingflap build"), \
+            (name, module, p.stdout[:200], p.stderr[-500:])
+
+
+def test_a_missing_extra_is_one_line_naming_it(monkeypatch, capsys):
+    """jinja2 made unimportable: `wingflap report` names the report extra and exits 2."""
+    from wingflap.cli import main as cli
+    monkeypatch.setitem(sys.modules, "jinja2", None)      # import jinja2 -> ImportError
+    assert cli.main(["report", "--out", "unused"]) == 2
+    err = capsys.readouterr().err
+    assert err == "wingflap report needs the report extra: pip install 'wingflap[report]'\n"

@@ -15,9 +15,10 @@ import math
 import numpy as np
 import pytest
 
+from wingflap.cli import flutter as cli_flutter
+from wingflap.declarations import ft_per_s
 from wingflap.physics import flutter as F
 from wingflap.physics import model
-from wingflap.declarations import ft_per_s
 
 
 def onset(crossings, mode, method):
@@ -201,7 +202,7 @@ def test_open_loop_envelope_grows_at_the_eigenvalue_rate(factor):
 # ---------------------------------------------------------------------- CLI
 
 def test_cli_json(capsys):
-    assert F.main(["--json", "--method", "eigen"]) == 0
+    assert cli_flutter.main(["--json", "--method", "eigen"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert {d["mode"] for d in data} >= {"pitch", "flap"}
     pitch = [d for d in data if d["mode"] == "pitch"][0]
@@ -211,19 +212,19 @@ def test_cli_json(capsys):
 
 
 def test_cli_set_changes_the_result(capsys):
-    assert F.main(["--json", "--method", "eigen", "--set", "zeta_beta=0.005"]) == 0
+    assert cli_flutter.main(["--json", "--method", "eigen", "--set", "zeta_beta=0.005"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert "flap" not in {d["mode"] for d in data}
 
 
 def test_cli_bad_name_is_named(capsys):
-    assert F.main(["--set", "K_bta=1"]) == 2
+    assert cli_flutter.main(["--set", "K_bta=1"]) == 2
     err = capsys.readouterr().err
     assert "K_bta" in err and "K_beta" in err
 
 
 def test_cli_bad_value_is_named(capsys):
-    assert F.main(["--set", "m=-1"]) == 2
+    assert cli_flutter.main(["--set", "m=-1"]) == 2
     assert "m" in capsys.readouterr().err
 
 
@@ -237,17 +238,15 @@ def test_cli_through_wingflap_command(capsys, tmp_path):
 
 
 def test_cli_refuses_set_V_and_a_plot_into_a_missing_folder(tmp_path, capsys):
-    from wingflap.physics import flutter as F
-    assert F.main(["--set", "V=100"]) == 2
+    assert cli_flutter.main(["--set", "V=100"]) == 2
     err = capsys.readouterr().err
     assert "--set V" in err and "--vmin/--vmax" in err and len(err.strip().splitlines()) == 1
-    assert F.main(["--plot", str(tmp_path / "missing" / "vg.png")]) == 2
+    assert cli_flutter.main(["--plot", str(tmp_path / "missing" / "vg.png")]) == 2
     err = capsys.readouterr().err
     assert "does not exist" in err and len(err.strip().splitlines()) == 1
 
 
 def test_cli_plot_says_where_it_wrote(tmp_path, capsys):
-    from wingflap.physics import flutter as F
     out = tmp_path / "vg.png"
-    assert F.main(["--method", "eigen", "--plot", str(out)]) == 0
+    assert cli_flutter.main(["--method", "eigen", "--plot", str(out)]) == 0
     assert f"to {out}" in capsys.readouterr().out and out.stat().st_size > 10_000

@@ -23,12 +23,12 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from wingflap.physics import control, loads, model
-from wingflap.cosim import master, outputs
-from wingflap.results import run as results
 from wingflap.cli import run as run_cli
+from wingflap.cosim import master, outputs
 from wingflap.cosim import scenario as S
+from wingflap.physics import control, loads, model
 from wingflap.physics.flutter import flutter_speed
+from wingflap.results import run as results
 
 ZETA_BETA = 0.02
 RATIO = 0.9989
@@ -304,7 +304,8 @@ def test_loop_choice(tmp_path, loop_dist, monkeypatch):
         master.run(sc)
     monkeypatch.delenv("WINGFLAP_LOOP")
     # no compiler: an empty cache and a compiler that does not exist
-    monkeypatch.setattr(master, "_NATIVE", {})
+    from wingflap.cosim import loops
+    monkeypatch.setattr(loops, "_NATIVE", {})
     monkeypatch.setenv("WINGFLAP_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("CC", "no-such-cc")
     with pytest.warns(RuntimeWarning, match="no C compiler 'no-such-cc'.*Python loop"):

@@ -31,17 +31,17 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from wingflap.fmus import native as build_native
-from wingflap.physics import control, loads, model
 from wingflap.cosim import master
 from wingflap.cosim import scenario as S
+from wingflap.fmus import native as build_native
 from wingflap.paths import SCENARIOS
+from wingflap.physics import control, loads, model
 
 H = 1e-3              # master (and plant) step, s
 R = 5                 # controller: 5 ms = 200 Hz
 ROUND_OFF = 1e-12     # relative to each signal's peak
 G_H, G_ALPHA = 15.0, 15.0
-PLANT_STATES = ["plant.x[%d]" % k for k in range(1, 11)]
+PLANT_STATES = [f"plant.x[{k}]" for k in range(1, 11)]
 
 
 @pytest.fixture(scope="module")

@@ -9,17 +9,22 @@ reached lazily from here:
     res = wingflap.run(sc)                      # one run: res["plant.alpha"], res.to_dataframe()
     summary = wingflap.run_all(sc, "results/x") # every case and sweep point, files written
 """
-__version__ = "0.1.0"
-
 _API = {
     "scenario_from_dict": ("wingflap.cosim.scenario", "from_dict"),
     "load_scenario": ("wingflap.cosim.scenario", "load"),
     "run": ("wingflap.cosim.master", "run"),
     "run_all": ("wingflap.cosim.sweep", "run_all"),
+    "load_results": ("wingflap.results.store", "load"),
 }
 
 
 def __getattr__(name):
+    if name == "__version__":     # from the installed metadata: pyproject.toml is its one source
+        from importlib.metadata import PackageNotFoundError, version
+        try:
+            return version("wingflap")
+        except PackageNotFoundError:     # a bare source tree, never installed
+            return "0+unknown"
     if name in _API:
         import importlib
         module, attr = _API[name]
@@ -28,4 +33,4 @@ def __getattr__(name):
 
 
 def __dir__():
-    return sorted(list(globals()) + list(_API))
+    return sorted(list(globals()) + list(_API) + ["__version__"])

@@ -40,9 +40,9 @@ from __future__ import annotations
 import math
 import operator
 import warnings
+from collections.abc import Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 import scipy.linalg

@@ -34,22 +34,16 @@ All speeds are m/s (SI) unless a name says ft/s; frequencies rad/s.
 """
 from __future__ import annotations
 
-import argparse
-import difflib
-import json
 import math
-import os
-from pathlib import Path
-import sys
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Mapping, Sequence
 
 import numpy as np
 import scipy.optimize
 import scipy.special
 
+from wingflap.declarations import ft_per_s
 from wingflap.physics import model
-from wingflap.declarations import ft_per_s, us_units
 
 N_AERO = 8                     # h, alpha, beta, rates, z1, z2 (no Kussner states)
 DOF_NAMES = ("plunge", "pitch", "flap")
@@ -451,150 +445,3 @@ def flutter_speed(params: Mapping | None = None, method: str = "eigen",
         raise FlutterError(f"no {mode or 'any-mode'} flutter onset ({method}) between "
                            f"{lo:.4g} and {hi:.4g} m/s")
     return min(found, key=lambda c: c.speed_m_s).speed_m_s
-
-
-# ------------------------------------------------------------------- plotting
-
-def plot(params: Mapping | None = None, path="flutter.png", methods=("eigen", "pk"),
-         vmin=None, vmax=None, n: int = 80, marks: Mapping | None = None, dpi: int = 120) -> str:
-    """Write a V-g, V-omega and root-locus figure (PNG) and return its path.
-
-    Eigen solid, p-k dashed, one colour per mode; ``marks`` {label: speed in ft/s}
-    draws vertical reference lines (e.g. the paper's claimed V_F).
-    """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    p = _checked(params)
-    fig, (ax_g, ax_w, ax_rl) = plt.subplots(1, 3, figsize=(15, 4.8))
-    styles = {"eigen": "-", "pk": "--"}
-    colours = {"plunge": "C0", "pitch": "C1", "flap": "C2"}
-    for method in methods:
-        sw = eigen_sweep(p, vmin, vmax, n) if method == "eigen" else pk_sweep(p, vmin, vmax, n)
-        Vft = ft_per_s(sw.speeds)
-        for i in _upper(sw.roots[0], sw.labels):
-            r = sw.roots[:, i]
-            if sw.labels[i].startswith("lag"):
-                continue
-            # g = Re/Im is the damping of an oscillation only: near-real roots
-            # (divergence, p-k roots collapsing to k -> 0) have none to plot.
-            with np.errstate(divide="ignore", invalid="ignore"):
-                g = r.real / np.abs(r.imag)
-            g[(np.abs(r.imag) < 0.5) | (np.abs(g) > 2)] = np.nan
-            kw = dict(ls=styles[method], lw=1.2, color=colours.get(sw.labels[i].split("-")[0]),
-                      label=f"{sw.labels[i]} ({method})")
-            ax_g.plot(Vft, g, **kw)
-            ax_w.plot(Vft, np.abs(r.imag), **kw)
-            ax_rl.plot(r.real, r.imag, **kw)
-    # every crossing of Re p = 0: a numbered marker where it happens, listed beside the plots
-    listed = []
-    for method in methods:
-        for c in crossings(p, method, vmin, vmax):
-            listed.append(c)
-            k, colour = len(listed), colours.get(c.mode.split("-")[0], "k")
-            marker = "o" if method == "eigen" else "s"
-            for ax, y in ((ax_g, 0.0), (ax_w, c.frequency_rad_s)):
-                ax.plot([c.speed_ft_s], [y], marker, ms=5, mfc="none", color=colour)
-                ax.annotate(str(k), (c.speed_ft_s, y), xytext=(2, 3 + 7 * (method == "pk")),
-                            textcoords="offset points", fontsize=7, color=colour)
-    for label, v_ft_s in (marks or {}).items():
-        for ax in (ax_g, ax_w):
-            ax.axvline(v_ft_s, color="grey", ls=":", lw=1)
-        ax_g.text(v_ft_s, ax_g.get_ylim()[0], f" {label}", fontsize=7, color="grey")
-    ax_g.axhline(0, color="k", lw=0.5)
-    ax_g.set(xlabel="V [ft/s]", ylabel="g = Re p / |Im p| [1]", title="V-g (crossings marked)")
-    ax_w.set(xlabel="V [ft/s]", ylabel="frequency |Im p| [rad/s]", title="V-omega")
-    ft = us_units()["ft"]
-    for ax in (ax_g, ax_w):   # the same speeds in SI on top
-        top = ax.secondary_xaxis("top", functions=(lambda v: v * ft, lambda v: v / ft))
-        top.set_xlabel("V [m/s]", fontsize=8)
-    ax_rl.axvline(0, color="k", lw=0.5)
-    ax_rl.set(xlabel="Re p [1/s]", ylabel="Im p [rad/s]", title="root locus (V increasing)")
-    for ax in (ax_g, ax_w, ax_rl):
-        ax.grid(True, alpha=0.3)
-    handles, labels_ = ax_g.get_legend_handles_labels()
-    fig.tight_layout()
-    fig.legend(handles, labels_, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 0.95))
-    table = "\n".join(f"{k}  {c.mode} {c.direction} ({c.method}): {c.speed_ft_s:.1f} ft/s = "
-                       f"{c.speed_m_s:.2f} m/s, {c.frequency_rad_s:.1f} rad/s"
-                       for k, c in enumerate(listed, 1)) or "no crossing in the speed range"
-    fig.text(1.0, 0.45, "crossings of Re p = 0 (o eigen, [] p-k):\n" + table, fontsize=7, va="top",
-             family="monospace")
-    from wingflap.results.files import atomic_path
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format="png", bbox_inches="tight")
-    plt.close(fig)
-    return str(path)
-
-
-# ------------------------------------------------------------------------ CLI
-
-def _parse_set(items: Sequence[str]) -> dict:
-    names = model.PARAMETER_NAMES
-    out = {}
-    for item in items:
-        if "=" not in item:
-            raise ValueError(f"--set expects NAME=VALUE, got {item!r}")
-        name, value = item.split("=", 1)
-        name = name.strip()
-        if name == "V":
-            raise ValueError("--set V: the analysis varies the speed V itself; "
-                             "give its range with --vmin/--vmax (m/s)")
-        if name not in names:
-            close = difflib.get_close_matches(name, names, n=5, cutoff=0.4)
-            hint = f"; close names: {', '.join(close)}" if close else ""
-            raise ValueError(f"unknown plant parameter {name!r}{hint}")
-        try:
-            out[name] = float(value)
-        except ValueError:
-            raise ValueError(f"--set {name}: {value!r} is not a number") from None
-    return out
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="wingflap flutter",
-                                 description="Flutter crossings of every mode (speeds in SI and ft/s).")
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="a plant parameter by its FMU name, in SI (repeatable)")
-    ap.add_argument("--json", action="store_true", help="print the crossings as JSON")
-    ap.add_argument("--method", choices=("eigen", "pk", "both"), default="both")
-    ap.add_argument("--vmin", type=float, default=None, help="lowest speed of the sweep (m/s)")
-    ap.add_argument("--vmax", type=float, default=None, help="highest speed of the sweep (m/s)")
-    ap.add_argument("--plot", metavar="FILE.png", default=None, help="write V-g and root-locus plots")
-    args = ap.parse_args(argv)
-    if args.plot:
-        folder = Path(args.plot).resolve().parent
-        if not folder.is_dir():
-            print(f"wingflap flutter: error: --plot {args.plot}: folder {folder} does not exist", file=sys.stderr)
-            return 2
-        if not os.access(folder, os.W_OK):
-            print(f"wingflap flutter: error: --plot {args.plot}: folder {folder} is not writable", file=sys.stderr)
-            return 2
-    try:
-        overrides = _parse_set(args.set)
-        p = model.parameters(overrides)
-        model.check_parameters(p)
-        found = crossings(p, args.method, args.vmin, args.vmax)
-    except (ValueError, model.ParameterError) as e:
-        print(f"wingflap flutter: error: {e}", file=sys.stderr)
-        return 2
-    if args.plot:
-        methods = ("eigen", "pk") if args.method == "both" else (args.method,)
-        written = plot(p, args.plot, methods, args.vmin, args.vmax)
-        print(f"wrote the V-g, V-omega and root-locus plots to {written}", file=sys.stderr if args.json else sys.stdout)
-    if args.json:
-        print(json.dumps([c.as_dict() for c in found], indent=2))
-    else:
-        print(f"{'method':<7} {'mode':<10} {'direction':<9} {'V (m/s)':>11} {'V (ft/s)':>11} "
-              f"{'omega (rad/s)':>14}")
-        for c in found:
-            print(f"{c.method:<7} {c.mode:<10} {c.direction:<9} {c.speed_m_s:11.4f} "
-                  f"{c.speed_ft_s:11.3f} {c.frequency_rad_s:14.4f}")
-        if not found:
-            print("no crossing in the speed range")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -16,8 +16,8 @@ Outputs: the declaration's order (h ... beta_dot, x[1]..x[10], L, M, T).
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 import scipy.linalg

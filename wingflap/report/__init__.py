@@ -22,10 +22,14 @@ Modules, one job each:
 - :mod:`.section_flutter`, :mod:`.section_figures`, :mod:`.section_comparison`,
   :mod:`.extras`: the page's sections as blocks (:mod:`.doc`);
 - :mod:`.render` (+ ``templates/``, :mod:`.mathsvg`): Markdown and HTML through Jinja2;
-- :mod:`.cli`: the section list and the command line (``main(argv)``).
+- :mod:`.cli`: the section list and the work of ``wingflap report`` (its argparse is
+  :mod:`wingflap.cli.report`).
+
+Layer (docs/architecture.md): may import the base modules, results, physics, fmi, fmus and
+cosim (the figures are co-simulated runs); never ssp, check (its peers) or cli.
 """
 from __future__ import annotations
 
-from .cli import SECTIONS, build, main  # noqa: F401
+from .cli import SECTIONS, build  # noqa: F401
 from .signals import (ENVELOPE_WINDOW_S, FLOOR, STABLE_RATE, envelope, growth_rate,  # noqa: F401
                       is_stable, saturation, settling_time)

@@ -1,6 +1,6 @@
 """python -m wingflap.report (the same as ``wingflap report``)."""
 import sys
 
-from .cli import main
+from wingflap.cli.report import main
 
 sys.exit(main())

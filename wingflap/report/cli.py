@@ -1,6 +1,6 @@
-"""``wingflap report``: the page, assembled from its sections, and the command line.
+"""``wingflap report``'s work: the page, assembled from its sections.
 
-    wingflap report [--out DIR] [--stop T] [--quick] [--dist DIR] [--workers N] [--paper PATH]
+The command line (options, exit status, what is printed) is :mod:`wingflap.cli.report`.
 
 The page is ``SECTIONS``, in order: each entry is a function ``build(ctx) ->
 doc.Section`` (ctx: :class:`wingflap.report.context.Context`; what one section
@@ -9,17 +9,13 @@ a function, added to the list.
 """
 from __future__ import annotations
 
-import argparse
 import os
-import sys
 import time
 from pathlib import Path
 
 from ..paths import REPO
 from . import doc, paper, render, section_comparison, section_digital, section_figures, section_flutter
 from .context import Context
-from .digital_linear import one_blas_thread
-from .signals import ENVELOPE_WINDOW_S
 
 # The page's sections, in order (add a section's build function here).
 SECTIONS = [
@@ -87,51 +83,3 @@ def build(ctx: Context) -> dict:
     from wingflap.results.run import write_json
     write_json(ctx.out / "report.json", data)
     return data
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="wingflap report",
-                                 description="The paper reproduced on one page: flutter, every figure, controllers.")
-    ap.add_argument("--out", type=Path, default=Path("report"), help="output folder (default: report/)")
-    ap.add_argument("--stop", type=float, default=None, help="cap every run's stop time (s)")
-    ap.add_argument("--quick", action="store_true", help="short runs, coarse sweeps (for tests)")
-    ap.add_argument("--dist", type=Path, default=None, help="folder of built FMUs (default: dist/)")
-    ap.add_argument("--workers", type=int, default=None,
-                    help="processes for the runs (default: all cores; --quick: 1)")
-    ap.add_argument("--paper", type=Path, default=None,
-                    help="the paper's text: check every quote the report stores against it first")
-    args = ap.parse_args(argv)
-    if args.stop is not None and not (args.stop > ENVELOPE_WINDOW_S * 4):
-        print(f"wingflap report: error: --stop must exceed {ENVELOPE_WINDOW_S * 4:g} s "
-              f"(four envelope windows), got {args.stop}", file=sys.stderr)
-        return 2
-    if args.workers is not None and args.workers < 1:
-        print(f"wingflap report: error: --workers must be >= 1, got {args.workers}", file=sys.stderr)
-        return 2
-    if args.paper is not None:
-        try:
-            n = paper.check_against(args.paper)
-        except paper.QuoteError as e:
-            print(f"wingflap report: {e}", file=sys.stderr)
-            return 1
-        print(f"wingflap report: {n} quotes checked against {args.paper}")
-    workers = args.workers if args.workers is not None else (1 if args.quick else None)
-    ctx = Context(out=args.out, quick=args.quick, stop=args.stop, dist=args.dist, workers=workers)
-    from wingflap.physics import flutter
-    from wingflap.cosim.master import RunError
-    from wingflap.cosim.scenario import ScenarioError
-    from .mathsvg import MathError
-    try:
-        with one_blas_thread():   # small matrices: threads only cost (digital_linear.one_blas_thread)
-            data = build(ctx)
-    except ScenarioError as e:        # nothing could run (e.g. the FMUs are not built): a usage error
-        print(f"wingflap report: {e}", file=sys.stderr)
-        return 2
-    except (RunError, flutter.FlutterError, section_figures.ReportError, MathError, KeyError) as e:
-        print(f"wingflap report: {e}", file=sys.stderr)
-        return 1
-    print(f"wingflap report: {ctx.out / 'index.md'}, {ctx.out / 'index.html'} ({data['timings_s']['total_s']:.1f} s)")
-    for f in data["figures"]["figures"]:
-        print(f"  Fig. {f['figure']:2d}: " + "; ".join(
-            v["verdict"] if v["load_model"] is None else f"{v['load_model']}: {v['verdict']}" for v in f["verdicts"]))
-    return 0

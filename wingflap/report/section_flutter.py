@@ -2,7 +2,7 @@
 both methods, the V-g plot, p-k against the eigenvalues, the paper's 457 ft/s."""
 from __future__ import annotations
 
-from wingflap.physics import flutter, model
+from wingflap.physics import flutter, flutter_plot, model
 from wingflap.declarations import ft_per_s
 from . import doc, paper
 from .linear import PLANT_ZETA_BETA
@@ -44,7 +44,7 @@ def build(ctx) -> doc.Section:
     with ctx.timed("flutter_s"):
         fa = analysis(ctx.flutter_points)
         p = model.parameters()
-        flutter.plot(p, ctx.out / "flutter.png", vmin=flutter.default_speed_range(p)[0],
+        flutter_plot.plot(p, ctx.out / "flutter.png", vmin=flutter.default_speed_range(p)[0],
                      vmax=1.45 * flutter.flutter_speed(p), n=ctx.flutter_points,
                      marks={"paper 457": paper_V_F}, dpi=100)
     ctx.found["V_F"] = fa["V_F_plant"]
