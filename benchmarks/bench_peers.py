@@ -15,6 +15,10 @@ Peers, all in this one process run:
   ours, plant alone   the master stepping the C plant by itself (its own overhead)
   libcosim            the same system exported with wingflap.ssp.export, run by libcosimpy
                       (fixed-step, Jacobi); trajectories agree with ours (Jacobi)
+  ecos                the same archive run by ecos (ecospy, the Vico engine; fixed-step,
+                      Jacobi), its parameter set named at start-up, the recorded signals
+                      written by its own C++ CSV writer every step (no Python per step);
+                      states agree with ours (Jacobi), checked on a sampled run
   fmpy                fmpy.simulate_fmu on the plant alone, the control u(t) and
                       the load f_b(t) of our run as an input table
   numpy loop          x+ = (Phi - Gamma0_u K) x + Gamma0_f f_b(t_k): the exactly
@@ -47,9 +51,9 @@ from pathlib import Path
 
 import numpy as np
 
+from wingflap.cosim import master, scenario
 from wingflap.fmus import native as build_native
 from wingflap.physics import control, loads, model
-from wingflap.cosim import master, scenario
 from wingflap.ssp import export as ssp
 
 MODELS = ("WingFlap", "LQR", "Disturbance")   # the native FMUs of the system
@@ -285,6 +289,31 @@ def peer_libcosim(tmp, dist, stop, step, repeat, names):
                     lambda: ssp.run_ssp_libcosim(a_short, step, SHORT, names), n, m, repeat)
 
 
+def peer_ecos(tmp, dist, stop, step, repeat, names):
+    """ecos on the archives of peer_libcosim: load, initialise, step, record every step
+    with ecos's CSV writer (C++), terminate. None where ecos cannot load (a line says why)."""
+    try:
+        import ecospy  # noqa: F401
+    except (ImportError, OSError) as e:
+        print(f"(ecos row left out: {e})")
+        return None
+    a_long, a_short = tmp / "long.ssp", tmp / "short.ssp"
+    ids = [n.replace(".", "::", 1) for n in names]
+    n, m = round(stop / step), round(SHORT / step)
+
+    def run(archive, steps, tag):
+        sim = ssp.load_ecos(archive, step)
+        try:
+            sim.add_csv_writer(str(tmp / f"ecos_{tag}.csv"), identifiers=ids)
+            sim.step(steps)
+            sim.terminate()
+        finally:
+            sim.free()
+    out = marginal(lambda: run(a_long, n, "long"), lambda: run(a_short, m, "short"), n, m, repeat)
+    out["result"] = ssp.run_ssp_ecos(a_long, step, stop, names)      # sampled exactly, for the check
+    return out
+
+
 def peer_fmpy(plant_fmu, V, zeta_beta, res, stop, step, repeat):
     """fmpy's own loop on the plant, fed u and f_b of our run as a table."""
     from fmpy import simulate_fmu
@@ -401,6 +430,9 @@ def main(argv=None) -> int:
         rows["C floor"] = floor = alone["C floor"]
         names = jac["result"].names
         rows["libcosim (SSP, Jacobi)"] = lc = peer_libcosim(tmp, dist, stop, step, args.repeat, names)
+        ec = peer_ecos(tmp, dist, stop, step, args.repeat, names)
+        if ec is not None:
+            rows["ecos (SSP, Jacobi)"] = ec
         sc = load(tmp, dist, stop, step, "gauss-seidel")
         p = sc.fmus["plant"].parameters
         rows["fmpy simulate_fmu (plant + table)"] = fm = peer_fmpy(
@@ -413,6 +445,11 @@ def main(argv=None) -> int:
             raise RuntimeError("the Python loop and the compiled loop differ")
         j_ref = jac["result"].data
         lc_err = np.max(np.abs(lc["result"][:, 1:] - j_ref) / np.max(np.abs(j_ref), axis=0))
+        # ecos samples an input-dependent signal after setting the new inputs (tests/test_ssp.py):
+        # compare the states, which it samples as we do
+        states = [j for j, nm in enumerate(names) if nm in ("plant.h", "plant.alpha", "plant.beta")]
+        ec_err = (np.max(np.abs(ec["result"][:, 1:][:, states] - j_ref[:, states])
+                         / np.max(np.abs(j_ref[:, states]), axis=0)) if ec is not None else float("nan"))
         ia = gs["result"].names.index("plant.alpha")
         X = npl["result"]
         alpha_np = X[:, model.STATE_NAMES.index("alpha")]
@@ -439,10 +476,15 @@ def main(argv=None) -> int:
     c_io = bench.get("doStep_getAllOutputs_ns", float("nan"))
     print(f"{'C host: doStep + get 19 outputs':<36} {'':>9} {c_io / 1e3:9.3f} {'':>13} {c_io * 1e-9 / ours:8.4f}")
     print(f"\nlibcosim vs ours (Jacobi): max relative difference {lc_err:.2e} (of each signal's peak)")
+    print(f"ecos vs ours (Jacobi): states h, alpha, beta max relative difference {ec_err:.2e}")
     print(f"numpy loop vs ours (Gauss-Seidel): alpha max relative difference {np_err:.2e}")
     print(f"fmpy (plant fed our u, f_b) vs ours (Gauss-Seidel): alpha max relative difference {fm_err:.2e}")
     print("ours, compiled vs Python loop: bit-identical")
     lc_x, np_x = lc["per_step_s"] / ours, npl["per_step_s"] / ours
+    if ec is not None:
+        print(f"ecos per step: {ec['per_step_s'] / ours:.1f}x ours (Gauss-Seidel), "
+              f"{ec['per_step_s'] / jac['per_step_s']:.1f}x ours (Jacobi), "
+              f"{ec['per_step_s'] / lc['per_step_s']:.2f}x libcosim, in this run")
     fl_x = ours_alone["per_step_s"] / floor["per_step_s"]      # the same measurement on both sides
     print(f"\ntargets: ours >= 50x faster than libcosim: {'met' if lc_x >= 50 else 'MISSED'} ({lc_x:.1f}x); "
           f"ours faster than the numpy loop: {'met' if np_x > 1 else 'MISSED'} ({np_x:.2f}x); "

@@ -1,4 +1,4 @@
-"""SSP export: the archive libcosim runs reproduces `wingflap run` on the same system.
+"""SSP export: the archive libcosim and ecos run reproduces `wingflap run` on the same system.
 
 Why the tolerances: libcosim's fixed-step master is Jacobi (every FMU steps
 from t_k with the others' outputs at t_k; a feedthrough controller's command
@@ -18,6 +18,17 @@ exchanges exactly as the master's Jacobi mode does (same round-off bound).
 A computational delay cannot be expressed in SSP: refused, or dropped on request
 with a note.
 
+ecos (ecospy, the Vico engine) is a second independent master, fixed-step Jacobi as
+well: it applies the archive's one named parameter set (wingflap.ssp.parameters) and
+then equals the master's Jacobi mode as libcosim does, states to round-off (measured
+~4e-15 of each peak; tolerance 1e-12). It samples a variable that depends on an
+input (an input itself, or an output with direct feedthrough) after setting the
+inputs of t_k, where the master and libcosim give the value of the step that led to
+t_k: an input or an output of inputs alone is its row k against the master's row
+k + 1 (same tolerance); an output of states and inputs (the plant's L, M, T) mixes
+x(t_k) with the new inputs and is not compared (see sampling()).
+ecos ignores osp:StepSizeHint: a multi-rate archive is run in libcosim only.
+
 Builds only the native FMUs it runs (WingFlap, VelocityFeedback, Disturbance, LQR).
 """
 from __future__ import annotations
@@ -31,14 +42,17 @@ import numpy as np
 import pytest
 from lxml import etree
 
+from wingflap.cli import ssp as ssp_cli
+from wingflap.cosim import master, scenario
 from wingflap.fmus import native as build_native
 from wingflap.physics import flutter, model
-from wingflap.cosim import master, scenario
 from wingflap.ssp import export as ssp
 
 STEP = 1e-3
 STOP = 2.0          # s: a blast of 0.05 s, then two seconds of response
 ROUND_OFF = 1e-10   # relative to each signal's peak (see the module docstring)
+STATE_TOL = 1e-12   # the states (h, alpha, beta, x[k]) in libcosim and ecos, same measure
+STATES = {"plant.h", "plant.alpha", "plant.beta"} | {f"plant.x[{k}]" for k in range(1, 11)}
 RECORD = ["plant.h", "plant.alpha", "plant.beta", "plant.u", "plant.f_b", "plant.L", "plant.M",
           "plant.T", "plant.x[7]"]
 
@@ -85,15 +99,75 @@ def load(tmp_path: Path, dist: Path, name: str, **kw) -> scenario.Scenario:
     return scenario.load(path, dist=dist)   # the module's `dist` fixture built them
 
 
+def ecospy_or_skip():
+    """Skip (saying why) where ecos cannot load: ecospy missing, or its library without libtbb12."""
+    try:
+        import ecospy  # noqa: F401
+    except (ImportError, OSError) as e:
+        pytest.skip(f"ecos not usable (pip install ecospy; Debian libtbb12): {e}")
+
+
+def export(sc: scenario.Scenario, tmp_path: Path, name: str) -> Path:
+    with warnings.catch_warnings():     # the notes (Gauss-Seidel, ...) are tested below
+        warnings.simplefilter("ignore", ssp.SspNote)
+        return ssp.export_ssp(sc, tmp_path / f"{name}.ssp")
+
+
 def both(sc: scenario.Scenario, tmp_path: Path, name: str):
     """(master result, libcosim array) of the same scenario and step."""
     res = master.run(sc)
-    with warnings.catch_warnings():     # the notes (Gauss-Seidel, ...) are tested below
-        warnings.simplefilter("ignore", ssp.SspNote)
-        archive = ssp.export_ssp(sc, tmp_path / f"{name}.ssp")
+    archive = export(sc, tmp_path, name)
     step = sc.segments[0][1]
     got = ssp.run_ssp_libcosim(archive, step, sc.stop, res.names)
     return res, got
+
+
+def in_ecos(sc: scenario.Scenario, res, tmp_path: Path, name: str, **kw):
+    """The ecos array of the scenario's archive (the master's recorded names)."""
+    ecospy_or_skip()
+    archive = tmp_path / f"{name}.ssp"
+    if not archive.exists():
+        export(sc, tmp_path, name)
+    return ssp.run_ssp_ecos(archive, sc.segments[0][1], sc.stop, res.names, **kw)
+
+
+def sampling(sc: scenario.Scenario, names) -> dict:
+    """How ecos's sample of each recorded variable relates to the master's, from each
+    FMU's modelDescription.xml read by fmpy (ModelStructure/Outputs dependencies):
+    "same" (depends on no input: a state or a function of states), "shifted" (an input,
+    or an output of inputs alone: ecos's row k is the master's row k + 1), "mixed" (an
+    output of states and inputs, e.g. the plant's L, M, T with their apparent-mass
+    terms: ecos combines x(t_k) with the inputs of t_k, the master with those of
+    t_k-1; no row of one equals a row of the other, so it is not compared)."""
+    from fmpy import read_model_description
+
+    out = {}
+    for name in names:
+        inst, _, var = name.partition(".")
+        md = read_model_description(str(sc.fmus[inst].path))
+        v = {x.name: x for x in md.modelVariables}[var]
+        deps = {o.variable.name: list(o.dependencies or ()) for o in md.outputs}.get(var, [])
+        on_inputs = any(d.causality == "input" for d in deps)
+        if v.causality == "input" or (on_inputs and all(d.causality == "input" for d in deps)):
+            out[name] = "shifted"
+        else:
+            out[name] = "mixed" if on_inputs else "same"
+    return out
+
+
+def ecos_errors(sc, res, got) -> dict:
+    """Relative errors of ecos against the master (see sampling)."""
+    how = sampling(sc, res.names)
+    out = {}
+    for j, name in enumerate(res.names):
+        ours, theirs = res.data[:, j], got[:, 1 + j]
+        if how[name] == "mixed":
+            continue
+        if how[name] == "shifted":
+            ours, theirs = ours[1:], theirs[:-1]
+        peak = np.max(np.abs(ours))
+        out[name] = np.max(np.abs(ours - theirs)) / (peak if peak else 1.0)
+    return out
 
 
 def relative_errors(res, got) -> dict:
@@ -129,6 +203,9 @@ def test_open_loop_matches_master(tmp_path, dist, load_, plant_, default_load, d
     assert np.max(np.abs(res.data[:, res.names.index("plant.h")])) > 1e-6   # it moved
     errors = relative_errors(res, got)
     assert max(errors.values()) < ROUND_OFF, errors
+    ecos = in_ecos(sc, res, tmp_path, "open")              # the same archive in ecos
+    errors = ecos_errors(sc, res, ecos)
+    assert max(errors.values()) < STATE_TOL, errors
     other = master.run(load(tmp_path, dist, "open_defaults", controlled=False, speed="0.95 V_F",
                             load=default_load, plant=default_plant))
     j = other.names.index("plant.beta")
@@ -144,6 +221,62 @@ def test_closed_loop_lqr_matches_master_jacobi(closed_loop):
     assert np.max(np.abs(u)) > 0.1          # the controller acts (N.m/m)
     errors = relative_errors(res, got)
     assert max(errors.values()) < ROUND_OFF, errors
+    assert max(e for n, e in errors.items() if n in STATES) < STATE_TOL, errors
+
+
+def test_closed_loop_lqr_in_ecos_matches_master_jacobi(closed_loop, tmp_path):
+    """ecos runs the same archive: the states equal the master's Jacobi run (and so
+    libcosim's); the inputs and feedthrough outputs one row earlier (ecos samples after
+    setting the inputs); L, M, T (states and inputs) are sampled at a mixed point (sampling)."""
+    sc, res, _ = closed_loop
+    got = in_ecos(sc, res, tmp_path, "closed_ecos")
+    np.testing.assert_allclose(got[:, 0], res.time, rtol=0, atol=1e-12)
+    errors = ecos_errors(sc, res, got)
+    how = sampling(sc, res.names)
+    assert {n for n, h in how.items() if h == "shifted"} == {"plant.u", "ctrl.u", "plant.f_b", "plant.w_G"}
+    assert {n for n, h in how.items() if h == "mixed"} == {"plant.L", "plant.M", "plant.T"}
+    assert STATES & set(res.names) <= set(errors)
+    assert max(errors.values()) < STATE_TOL, errors
+
+
+def test_ecos_without_the_named_set_runs_defaults(closed_loop, tmp_path):
+    """What the one shared set fixes: ecos applies only the set named at start-up; with
+    another name it silently runs the FMUs' defaults (P_m = 100 N/m, ...), far off."""
+    sc, res, _ = closed_loop
+    ecospy_or_skip()
+    import ecospy
+
+    archive = export(sc, tmp_path, "closed_ecos_unnamed")
+    with pytest.raises(ssp.SspError, match="has no parameter set 'no_such_set' \\(has: 'initialValues'\\)"):
+        ssp.run_ssp_ecos(archive, STEP, sc.stop, res.names, parameter_set="no_such_set")
+    sim = ecospy.EcosSimulation(ssp_path=str(archive), step_size=STEP)    # ecos by itself
+    try:
+        sim.init(0.0, "no_such_set")
+        ia = res.names.index("plant.alpha")
+        alpha = [sim.get_real("plant::alpha")]
+        for _ in range(len(res.time) - 1):
+            sim.step(1)
+            alpha.append(sim.get_real("plant::alpha"))
+        assert sim.get_real("load::P_m") == 100.0                   # the FMU's default, not 14.59
+    finally:
+        sim.free()
+    ours = res.data[:, ia]
+    assert np.max(np.abs(np.array(alpha) - ours)) > 1e-2 * np.max(np.abs(ours))
+
+
+def test_every_component_has_one_binding_of_the_one_set(closed_loop, tmp_path):
+    """libcosim applies each component's first binding, ecos the named set across
+    components, SSP 1.0 all bindings: one binding per component, one name, the same."""
+    sc, _, _ = closed_loop
+    archive = export(sc, tmp_path, "sets")
+    with zipfile.ZipFile(archive) as z:
+        root = etree.fromstring(z.read("SystemStructure.ssd"))
+    for comp in root.iterfind(".//ssd:Component", NS):
+        bindings = comp.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS)
+        assert len(bindings) == 1, comp.get("name")
+        assert bindings[0].find("ssd:ParameterValues/ssv:ParameterSet", NS).get("name") == "initialValues"
+    sets = ssp.parameter_sets(archive)
+    assert list(sets) == ["initialValues"] and set(sets["initialValues"]) == set(sc.fmus)
 
 
 def test_gauss_seidel_differs_by_order_of_the_step(tmp_path, dist):
@@ -211,7 +344,7 @@ def test_failed_export_leaves_no_file(tmp_path, dist):
     system, _ = ssp.system_from_scenario(sc)
     bad = ssp.System(system.name, system.components + (ssp.Component("ghost", tmp_path / "nope.fmu"),),
                      system.connections, system.start, system.stop, system.step)
-    with pytest.raises(Exception):
+    with pytest.raises(ssp.SspError, match="nope.fmu does not exist"):
         ssp.write_ssp(bad, target)
     assert target.read_bytes() == b"previous"
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".out.ssp")) == []
@@ -320,6 +453,19 @@ def test_multi_rate_system_runs_in_libcosim_as_in_the_master(tmp_path, dist):
     assert relative_errors(fast, got)["plant.alpha"] > 1e-4
 
 
+def test_ecos_runs_a_multi_rate_archive_at_one_rate(tmp_path, dist):
+    """ecos 0.7 ignores osp:StepSizeHint (what the export's note says): the 5 ms / 1 ms
+    archive runs there as the loop with both at 1 ms, to round-off."""
+    ecospy_or_skip()
+    sc = digital_loop(tmp_path, dist, "digital_ecos")
+    archive = export(sc, tmp_path, "digital_ecos")
+    fast = master.run(digital_loop(tmp_path, dist, "fast_ecos", ctrl_step="1 ms"))
+    got = ssp.run_ssp_ecos(archive, STEP, sc.stop, fast.names)
+    assert max(ecos_errors(sc, fast, got).values()) < STATE_TOL
+    _, notes = ssp.system_from_scenario(sc)
+    assert any("ecos 0.7 ignore" in n for n in notes), notes
+
+
 def test_a_delay_is_refused_or_dropped_with_a_note(tmp_path, dist, capsys):
     sc = digital_loop(tmp_path, dist, "delayed", delay=1)
     with pytest.raises(ssp.SspError, match=r"ctrl.u -> plant.u has delay = 1.*cannot express.*--drop-delays"):
@@ -331,9 +477,10 @@ def test_a_delay_is_refused_or_dropped_with_a_note(tmp_path, dist, capsys):
     notes = [str(w.message) for w in caught if issubclass(w.category, ssp.SspNote)]
     assert any("computational delays dropped (SSP has none): ctrl.u -> plant.u (delay 1)" in n for n in notes), notes
     assert any("osp:StepSizeHint (ctrl: 0.005 s)" in n for n in notes), notes
-    assert ssp.main([str(sc.file), "-o", str(tmp_path / "cli.ssp"), "--dist", str(dist)]) == 1
+    assert ssp_cli.main([str(sc.file), "-o", str(tmp_path / "cli.ssp"), "--dist", str(dist)]) == 1
     assert "delay = 1" in capsys.readouterr().err
-    assert ssp.main([str(sc.file), "-o", str(tmp_path / "cli.ssp"), "--dist", str(dist), "--drop-delays"]) == 0
+    assert ssp_cli.main([str(sc.file), "-o", str(tmp_path / "cli.ssp"), "--dist", str(dist),
+                         "--drop-delays"]) == 0
     assert "note: computational delays dropped" in capsys.readouterr().err
 
 
