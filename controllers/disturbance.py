@@ -3,7 +3,7 @@
 kind 0 none, 1 pulse P_m (1 - tau/t_p)[H(tau) - H(tau - r t_p)], 2 step P_m H(tau),
 3 sharp-edged gust w_0 H(tau), 4 graded gust (w_0/2)(1 - cos(2 pi tau V/L_g)) over
 the gust length L_g; tau = t - t_0 (wingflap.physics.loads). Interface:
-wingflap/models/Disturbance.toml (the native FMU's). Outputs after a step are the
+fmu_src/Disturbance/model.toml (the native FMU's). Outputs after a step are the
 values at t + h, right-continuous (the value that holds from t + h on); f_b_dot and
 w_G_dot are the right derivatives, what a master needs for first-order hold.
 The parameters are checked once per change (fmu_common: prepare), the four values

@@ -3,7 +3,7 @@
 e1 = clip(sc1 h_dot), e2 = clip(sc2 alpha_dot) in [-1, 1]; five triangular sets
 NB NS ZE PS PB; rule table output = sat(i + j); min-max inference, centroid;
 u = -sc3 z (wingflap.physics.control.flc_inference), |u| <= sc3. Interface:
-wingflap/models/FLC.toml. The controller object (checked scalings) is built once
+fmu_src/FLC/model.toml. The controller object (checked scalings) is built once
 per change of a scaling (fmu_common).
 """
 from fmu_common import WingflapSlave

@@ -11,11 +11,11 @@ every Python exception into fmi2Fatal (its handle_py_exception throws cppfmu's
 FatalError), so the host sees fmi2Fatal for that call -- a status, never a crash.
 
 Interfaces (one source of truth): ``declare("LQR")`` registers every variable of
-wingflap/models/LQR.toml in its value-reference order, with its causality,
+fmu_src/LQR/model.toml in its value-reference order, with its causality,
 variability, type, start, description and unit, so the pythonfmu flavour has the
 interface of the native FMU of the same name. A slave of one's own registers its
 variables one by one (``parameter``, ``input``, ``output``, ``calculated_parameter``),
-optionally with a unit (a name from wingflap/models/units.toml) and, for an
+optionally with a unit (a name from fmu_src/common/units.toml) and, for an
 output, the inputs it depends on. pythonfmu 0.7.0 writes neither units nor
 dependencies, so ``to_xml`` (build time) adds them to the model description it
 writes, with exact (repr) start values; wingflap.fmus.description.repair then
@@ -109,7 +109,7 @@ class WingflapSlave(Fmi2Slave):
     dictionary pythonfmu's _get_fmu_state builds from the registered variables
     plus the names listed in ``extra_state``.
 
-    Variables: ``declare(model)`` registers a declared model's (wingflap/models/);
+    Variables: ``declare(model)`` registers a declared model's (fmu_src/<Model>/model.toml);
     or register them one by one, in the value-reference order wanted. Subclasses
     implement ``outputs() -> tuple`` (one float per output, registration order) and,
     if they have a design or parameters to check, ``prepare()`` (which also sets
@@ -144,7 +144,7 @@ class WingflapSlave(Fmi2Slave):
 
     # -- registration from a declaration ------------------------------------
     def declare(self, model: str):
-        """Register every variable of the declared ``model`` (wingflap/models/<model>.toml,
+        """Register every variable of the declared ``model`` (fmu_src/<model>/model.toml,
         read through wingflap.declarations) in value-reference order; take its description,
         version and default experiment too. Both flavours thus share one interface."""
         from wingflap import declarations as decl

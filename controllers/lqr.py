@@ -1,6 +1,6 @@
 """LQR FMU: infinite-horizon full-state regulator on the paper's 10-state vector.
 
-Interface: wingflap/models/LQR.toml (the native FMU's): every plant parameter
+Interface: fmu_src/LQR/model.toml (the native FMU's): every plant parameter
 first (same names, units, defaults and variability as WingFlap.fmu), the weights,
 u_max, the inputs x[1..10], the output u and the gain K[1..10] as calculated
 parameters. At fmi2ExitInitializationMode it solves the CARE for the plant

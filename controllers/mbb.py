@@ -5,7 +5,7 @@ Lyapunov equation (design = 1, open loop must be stable), then
 mode 0: u = -u_max sat(s/delta) (delta = 0: pure bang-bang -u_max sgn(s));
 mode 1: u = -u_max sgn(s) outside the dead zone |s| <= delta, else 0.
 |u| <= u_max always (wingflap.physics.control.mbb_command = check_mbb + mbb_law).
-Interface: wingflap/models/MBB.toml (the native FMU's): outputs u and the switching
+Interface: fmu_src/MBB/model.toml (the native FMU's): outputs u and the switching
 signal s, the gain K[1..10] as calculated parameters. The design and the parameter
 checks run once per parameter change (fmu_common).
 """

@@ -27,7 +27,7 @@ libcosimpy) directly, in C/Java hosts only with the preload recipe.
 Rules of the game (fmu_common.WingflapSlave does the FMI side: the state
 machine, caching, FMU state, error reporting):
 - Register variables in __init__, in the value-reference order you want.
-  Units are SI names of wingflap/models/units.toml (the build refuses others:
+  Units are SI names of fmu_src/common/units.toml (the build refuses others:
   add a new unit there). Give every output the inputs it depends on
   (``depends_on``): a master orders the steps by it; [] for an output that
   depends on no input; leave it out and the output is said to depend on all.

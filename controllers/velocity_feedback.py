@@ -1,7 +1,7 @@
 """VelocityFeedback FMU: combined plunge/pitch velocity feedback on the flap hinge moment.
 
 u = -(g_h h_dot + g_alpha alpha_dot)   (N.m/m; wingflap.physics.control.velocity_feedback)
-Interface: wingflap/models/VelocityFeedback.toml (the native FMU's). Inputs are the
+Interface: fmu_src/VelocityFeedback/model.toml (the native FMU's). Inputs are the
 plant outputs of the same names; u feeds through directly. The gains are tunable:
 a change is seen by their setter (fmu_common), and checked once then, not per step.
 """

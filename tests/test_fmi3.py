@@ -6,7 +6,7 @@ Oracles and what is only wiring:
 - CS against FMI 2.0 CS: the same model code behind two glues, so equality is a
   wiring check of the FMI 3.0 glue (its variables, value references, the input
   derivatives as der(<input>) variables, tunable parameters, outputs), asserted
-  to 1e-12 relative (measured: bit for bit);
+  bit for bit (np.array_equal: the README's "bit-identical");
 - Model Exchange against co-simulation: CVODE (fmpy's and fmusim's, rtol 1e-10)
   integrating the FMU's derivatives, events and time events against the FMI 2.0
   CS step (exact discretisation of the plant and the servo, closed forms of the
@@ -14,8 +14,11 @@ Oracles and what is only wiring:
   scale (measured: below 1e-7);
 - fmusim's CS run (an importer nobody here wrote, C, its own CSV writer)
   against fmpy's FMI 2.0 run of the same settings, to 1e-12;
-- the master with FMI 3.0 FMUs against the same scenario with FMI 2.0 FMUs
-  (1e-12; measured: bit for bit), in both step loops.
+- the master with FMI 3.0 FMUs against the same scenario with FMI 2.0 FMUs,
+  bit for bit, in both step loops.
+
+Each model's settings are its declaration's [test] table: a new model folder
+is tested with no edit here.
 """
 from __future__ import annotations
 
@@ -28,11 +31,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wingflap.fmus import fmi3 as build_fmi3, native as build_native
-from wingflap.fmi import adapter as fmi_adapter
+from wingflap import declarations as decl
 from wingflap.cosim import master
 from wingflap.cosim import scenario as S
-from wingflap import declarations as decl
+from wingflap.fmi import adapter as fmi_adapter
+from wingflap.fmi.adapter_fmi3 import Fmu3Slave
+from wingflap.fmus import fmi3 as build_fmi3
+from wingflap.fmus import native as build_native
 
 MODELS = build_native.available_models()
 TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"
@@ -43,33 +48,21 @@ H = 1e-3            # communication step (s)
 N_STEPS = 300
 OMEGA = 2 * math.pi * 3.0   # inputs a + b sin(OMEGA t)
 
-# Per model: non-default parameters (valid), inputs (a, b) and a tunable
-# parameter changed half way (or None).
-SETTINGS = {
-    "WingFlap": dict(params={"V": 100.0, "alpha_0": 0.02, "h_0": 0.01, "zeta_h": 0.01, "zeta_beta": 0.02,
-                             "f_b_distribution": 1},
-                     inputs={"u": (1.0, 0.5), "w_G": (0.2, 0.1), "f_b": (-3.0, 2.0)}, tune=("V", 110.0)),
-    "VelocityFeedback": dict(params={"g_h": 3.0, "g_alpha": 7.0},
-                             inputs={"h_dot": (0.4, 0.3), "alpha_dot": (-0.2, 0.1)}, tune=("g_h", 4.0)),
-    "LQR": dict(params={"V": 100.0, "q_vel": 0.5, "r_u": 1e-5, "u_max": 50.0},
-                inputs={f"x[{k}]": (0.01 * k, 0.005) for k in range(1, 11)}, tune=None),
-    "MBB": dict(params={"V": 100.0, "mode": 1, "delta": 2.0, "q_lag": 0.1, "u_max": 20.0},
-                inputs={f"x[{k}]": (0.02 * k, 0.01) for k in range(1, 11)}, tune=None),
-    "FLC": dict(params={"sc1": 0.3, "sc2": 0.1, "sc3": 15.0},
-                inputs={"h_dot": (0.1, 0.2), "alpha_dot": (-0.05, 0.1)}, tune=("sc3", 12.0)),
-    "FuzzyPD": dict(params={"sc1": 100.0, "sc2": 10.0, "sc3": 2.0},
-                    inputs={"y": (0.01, 0.02), "y_dot": (0.05, 0.1)}, tune=("sc1", 120.0)),
-    "Disturbance": dict(params={"kind": 4, "w_0": 2.0, "L_g": 10.0, "V": 100.0, "t_0": 0.05},
-                        inputs={}, tune=None),
-    "Actuator": dict(params={"omega_n": 60.0, "zeta": 0.5, "u_max": 3.0, "u_dot_max": 80.0},
-                     inputs={"u_c": (2.0, 3.0)}, tune=None),
-}
-
-
 def settings(model: str) -> dict:
-    if model not in SETTINGS:
-        pytest.fail(f"tests/test_fmi3.py has no settings for the native model {model}: add them to SETTINGS")
-    return SETTINGS[model]
+    """The model's test settings, from its declaration's [test] table
+    (fmu_src/<Model>/model.toml): non-default parameters, inputs (a, b) for
+    a + b sin(OMEGA t), a tunable parameter changed half way (or None).  A model
+    without a [test] table runs with its defaults, constant start inputs plus a
+    wiggle of 10 % of max(1, |start|), and no tune."""
+    d = decl.declaration(model)
+    t = d.test
+    inputs = t.get("inputs")
+    if inputs is None:
+        inputs = {v.name: (v.start, 0.1 * max(1.0, abs(v.start))) for v in d.by_causality("input")
+                  if v.type == "Real"}
+    tune = t.get("tune")
+    return dict(params=dict(t.get("parameters", {})), inputs={k: tuple(v) for k, v in inputs.items()},
+                tune=tuple(tune) if tune else None)
 
 
 # ------------------------------------------------------------------ builds
@@ -152,7 +145,7 @@ def test_model_description_is_valid_and_keeps_the_fmi2_interface(both, model):
 
 def _cs_run(cls, path, model: str):
     """A fixed CS run through wingflap.fmi.adapter (Fmu2Slave or Fmu3Slave: the
-    same calls in FMI 2.0 or 3.0 terms): the model's SETTINGS, inputs
+    same calls in FMI 2.0 or 3.0 terms): the model's settings, inputs
     a + b sin(OMEGA t) with their derivatives (first-order hold) where the model
     interpolates, a tunable parameter changed half way; every Real output,
     calculated parameter and local after each step, shape (N_STEPS + 1, n)."""
@@ -205,15 +198,14 @@ def _cs_run(cls, path, model: str):
 @pytest.mark.parametrize("model", MODELS)
 def test_fmi3_cs_equals_fmi2_cs(both, model):
     """Wiring check (one model code, two glues): the FMI 3.0 CS run equals the
-    FMI 2.0 one to 1e-12 of each signal's scale, with non-default parameters,
-    time-varying inputs and their derivatives, and a tunable parameter change."""
+    FMI 2.0 one bit for bit, with non-default parameters, time-varying inputs
+    and their derivatives, and a tunable parameter change."""
     f2, f3 = both(model)
     y2 = _cs_run(fmi_adapter.Fmu2Slave, f2, model)
-    y3 = _cs_run(fmi_adapter.Fmu3Slave, f3, model)
+    y3 = _cs_run(Fmu3Slave, f3, model)
     assert y2.shape == y3.shape and y2.shape[1] > 0
     assert np.all(np.isfinite(y2))
-    scale = np.maximum(1.0, np.max(np.abs(y2), axis=0))
-    assert np.max(np.abs(y3 - y2) / scale) <= 1e-12
+    assert np.array_equal(y3, y2), f"largest difference {np.max(np.abs(y3 - y2)):.3g}"
 
 
 # ------------------------------------------------------------ fmpy, fmusim
@@ -237,7 +229,7 @@ def _compare(ref, other, names, tol, what):
 
 @pytest.mark.parametrize("model", MODELS)
 def test_fmpy_simulates_fmi3_cs_and_me(both, model):
-    """fmpy runs the FMI 3.0 FMU as CS (equal to FMI 2.0 CS, 1e-12) and, where
+    """fmpy runs the FMI 3.0 FMU as CS (equal to FMI 2.0 CS bit for bit) and, where
     the model provides it, as Model Exchange (CVODE, rtol 1e-10): within 1e-6
     of the exact CS step, constant inputs."""
     import fmpy
@@ -249,7 +241,8 @@ def test_fmpy_simulates_fmi3_cs_and_me(both, model):
     r3 = fmpy.simulate_fmu(str(f3), fmi_type="CoSimulation", **kw)
     names = [n for n in r2.dtype.names if n != "time"]
     assert names and len(r3) == len(r2)
-    _compare(r2, r3, names, 1e-12, "FMI 3.0 CS vs FMI 2.0 CS")
+    for n in names:
+        assert np.array_equal(r3[n], r2[n]), f"FMI 3.0 CS vs FMI 2.0 CS: {n} is not bit-identical"
     if md_of(f3).modelExchange is None:
         assert md_of(f2).modelExchange is None
         return
@@ -342,12 +335,11 @@ def _scenario(tmp_path, both, flavours: dict):
 def test_master_runs_fmi3_fmus_and_equals_fmi2(both, tmp_path):
     """The closed loop plant + velocity feedback + blast load (with its
     derivative: der(f_b) on an FMI 3.0 plant) with the plant and the controller
-    as FMI 3.0 FMUs, all three, or mixed, equals the all-FMI 2.0 run to 1e-12,
+    as FMI 3.0 FMUs, all three, or mixed, equals the all-FMI 2.0 run bit for bit,
     in the compiled loop (FMI 3.0 through the trampolines) and in the Python
     loop (wiring: one model code, the loops make the same calls)."""
     ref = master.run(_scenario(tmp_path, both, {}), plot=False)
     assert np.all(np.isfinite(ref.data)) and np.max(np.abs(ref.data[:, 1])) > 1e-3   # alpha moves
-    scale = np.maximum(1.0, np.max(np.abs(ref.data), axis=0))
     for fl in ({"plant": "fmi3", "ctrl": "fmi3"}, {"plant": "fmi3", "ctrl": "fmi3", "load": "fmi3"},
                {"ctrl": "fmi3"}, {"load": "fmi3"}):
         sc = _scenario(tmp_path, both, fl)
@@ -356,7 +348,7 @@ def test_master_runs_fmi3_fmus_and_equals_fmi2(both, tmp_path):
         for loop in ("native", "python"):
             res = master.run(sc, plot=False, loop=loop)
             assert res.metrics["loop"] == loop and res.names == ref.names
-            assert np.max(np.abs(res.data - ref.data) / scale) <= 1e-12, (fl, loop)
+            assert np.array_equal(res.data, ref.data), (fl, loop, float(np.max(np.abs(res.data - ref.data))))
 
 
 @pytest.mark.parametrize("loop", ["native", "python"])

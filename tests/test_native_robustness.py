@@ -1,7 +1,7 @@
 """Bad values, crafted FMU states and memory checking of every native FMU.
 
 For each model of wingflap.fmus.native.available_models() (built alone),
-the oracle being the model's declaration (wingflap/models/<Model>.toml, read
+the oracle being the model's declaration (fmu_src/<Model>/model.toml, read
 by wingflap.declarations: each parameter's ``check`` rule) and the FMI 2.0
 standard:
 
@@ -53,9 +53,9 @@ from pathlib import Path
 
 import pytest
 
-from wingflap.fmus import native as build_native
-from wingflap.check import checks as check
 from wingflap import declarations as decl
+from wingflap.check import checks as check
+from wingflap.fmus import native as build_native
 
 MODELS = build_native.available_models()
 fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal = range(5)
@@ -460,7 +460,8 @@ def damaged_blobs(blob: bytes) -> dict:
     return {"truncated by one byte": blob[:-1], "cut to 10 bytes": blob[:10], "one byte longer": blob + b"\0",
             "empty": b"", "bad magic": flip(blob, 0), "other version": flip(blob, 8),
             "other counts": flip(blob, 12), "other size field": flip(blob, 24), "checksum flipped": flip(blob, 32),
-            "machine state flipped": flip(blob, HEADER), "payload middle flipped": flip(blob, (HEADER + len(blob)) // 2),
+            "machine state flipped": flip(blob, HEADER),
+            "payload middle flipped": flip(blob, (HEADER + len(blob)) // 2),
             "last byte flipped": flip(blob, len(blob) - 3)}
 
 
@@ -619,7 +620,7 @@ def test_valgrind_fmucheck_catches_a_memory_error(native_fmu, tmp_path):
         "#include <stdlib.h>\n"
         "__attribute__((constructor)) static void defect(void)\n"
         "{ volatile char *p = malloc(16); p[16] = 1; free((void *)p); }\n")
-    so = folder / "binaries" / "linux64" / "WingFlap.so"
+    so = folder / "binaries" / build_native.PLATFORM / "WingFlap.so"
     flags = [f for f in build_native.CFLAGS if f != "-Werror"]   # cc rightly warns about the defect
     cc = subprocess.run(["cc", *flags, f"-I{src}", f"-I{build_native.fmi_headers_dir()}",
                          *sorted(str(p) for p in src.glob("*.c")), "-o", str(so), *build_native.LDLIBS],

@@ -27,10 +27,10 @@ from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
+from wingflap import declarations as decl
+from wingflap.fmi import host as harness
 from wingflap.fmus import native as build_native
 from wingflap.physics import model
-from wingflap.fmi import host as harness
-from wingflap import declarations as decl
 
 FT = decl.us_units()["ft"]
 V_FLUTTER = 423.6 * FT          # bending-torsion flutter at Table 1 (physics notes)
@@ -376,11 +376,17 @@ def test_model_description_declares_interface(plant_fmu):
                                                        model_decl["default_stop"], model_decl["default_step"])
 
 
-def test_fmu_archive_carries_sources_and_binary(plant_fmu):
+def test_fmu_archive_carries_sources_and_binaries(plant_fmu):
+    """Sources, the generated files and one binary per FMI 2.0 platform whose
+    compiler is here (linux64 always; win64 with mingw: wingflap.fmi.platforms)."""
+    from wingflap.fmi import platforms as plat
     names = set(zipfile.ZipFile(plant_fmu).namelist())
-    expected = {"modelDescription.xml", "binaries/linux64/WingFlap.so", "sources/buildDescription.xml",
-                "sources/variables.h"} | {f"sources/{p.name}" for p in build_native.source_files("WingFlap")}
+    binaries = {f"binaries/{p.fmi2}/WingFlap{p.suffix}" for p in plat.for_fmi("2.0")
+                if p is plat.NATIVE or not p.compiler_missing()}
+    expected = {"modelDescription.xml", "sources/buildDescription.xml", "sources/variables.h"} | binaries \
+        | {f"sources/{p.name}" for p in build_native.source_files("WingFlap")}
     assert expected <= names
+    assert {n for n in names if n.startswith("binaries/") and not n.endswith("/")} == binaries
     assert not any("\\" in n for n in names)
 
 
@@ -475,7 +481,7 @@ def _mkdir(p: Path) -> Path:
 def test_docs_contain_the_generated_variables_table():
     text = build_native.docs_file("WingFlap").read_text()
     assert build_native.variables_markdown("WingFlap") in text, \
-        "docs/fmu.md is stale: run python -m wingflap.fmus.native --update-docs"
+        "docs/fmu.md is stale: run wingflap build --update-docs"
 
 
 # ----------------------------------------------------------------- build

@@ -52,7 +52,7 @@ def _interface(md) -> dict:
 
 @pytest.mark.parametrize("name", NAMES)
 def test_interface_is_the_native_one(pythonfmu_dist, name, tmp_path):
-    """Wiring check: both flavours come from wingflap/models/<name>.toml. The pythonfmu
+    """Wiring check: both flavours come from fmu_src/<name>/model.toml. The pythonfmu
     FMU's modelDescription (names, value references, causality, variability, initial,
     type, unit, display unit, exact start, description, output dependencies,
     InitialUnknowns, unit definitions, default experiment) equals the one
@@ -76,9 +76,9 @@ def test_interface_is_the_native_one(pythonfmu_dist, name, tmp_path):
 def test_fmu_bundles_the_declarations_it_reads(pythonfmu_dist, name):
     with zipfile.ZipFile(pythonfmu_dist / f"{name}.fmu") as z:
         files = set(z.namelist())
-    assert f"resources/wingflap/models/{name}.toml" in files
-    assert {"resources/wingflap/models/units.toml", "resources/wingflap/models/WingFlap.toml",
-            "resources/fmu_common.py", "resources/wingflap/declarations.py"} <= files
+    assert f"resources/wingflap/fmu_src/{name}/model.toml" in files
+    assert {"resources/wingflap/fmu_src/common/units.toml", "resources/wingflap/fmu_src/WingFlap/model.toml",
+            "resources/fmu_common.py", "resources/wingflap/declarations.py", "resources/wingflap/paths.py"} <= files
 
 
 @pytest.mark.parametrize("edit, message", [

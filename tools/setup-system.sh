@@ -30,6 +30,8 @@ command -v valgrind >/dev/null 2>&1 || missing+=(valgrind)
 command -v x86_64-w64-mingw32-gcc >/dev/null 2>&1 || missing+=(gcc-mingw-w64-x86-64)
 [ -x /usr/lib/wine/wine64 ] || command -v wine64 >/dev/null 2>&1 || missing+=(wine64)
 command -v aarch64-linux-gnu-gcc >/dev/null 2>&1 || missing+=(gcc-aarch64-linux-gnu)
+# the cross compiler's C library headers come in a package of their own
+[ -f /usr/aarch64-linux-gnu/include/stdio.h ] || missing+=(libc6-dev-arm64-cross)
 command -v qemu-aarch64 >/dev/null 2>&1 || missing+=(qemu-user)
 ls /usr/lib/x86_64-linux-gnu/libtbb.so.12* >/dev/null 2>&1 || missing+=(libtbb12)
 

@@ -1,9 +1,15 @@
-"""The models' interfaces, read from their declarations (``wingflap/models/<Model>.toml``).
+"""The models' interfaces, read from their declarations (``fmu_src/<Model>/model.toml``).
+
+A model is one folder of ``fmu_src/`` (wingflap.paths.FMU_SRC) holding its C
+sources and its declaration ``model.toml``: models are discovered
+(:func:`model_names`), there is no list of them to edit.  The folder's name is
+the model's name (and its FMU's modelIdentifier).
 
 One declaration per model; everything else is derived from it: the C variable
 table, modelDescription.xml and the docs table of the native FMU
 (``wingflap.fmus.native``), the Python model's defaults, the pythonfmu
-flavour's variables.  ``units.toml`` is the one unit table of all models.
+flavour's variables.  ``fmu_src/common/units.toml`` is the one unit table of
+all models.
 
 The module-level functions without a ``model`` argument describe the plant
 (``WingFlap``), as they always have.
@@ -14,13 +20,15 @@ import math
 import re
 import tomllib
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
-MODELS_DIR = Path(__file__).with_name("models")
-UNITS_FILE = MODELS_DIR / "units.toml"
+from wingflap.paths import DECLARATION_NAME, FMU_SRC, UNITS_NAME
+
+MODELS_DIR = FMU_SRC                     # one folder per model
+UNITS_FILE = FMU_SRC / "common" / UNITS_NAME
 PLANT = "WingFlap"
-DECLARATION = MODELS_DIR / f"{PLANT}.toml"
+DECLARATION = FMU_SRC / PLANT / DECLARATION_NAME
 
 CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local")
 CHECK_RULES = ("finite", "positive", "nonnegative", "interval", "choices", "custom")
@@ -137,6 +145,9 @@ class Declaration:
     units: dict = field(default_factory=dict)
     variables: tuple = ()
     path: Path | None = None
+    # [test]: settings the tests that run every model use (parameters, inputs
+    # as [a, b] for a + b sin(omega t), tune = [name, value]); not part of the FMU
+    test: dict = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -185,7 +196,7 @@ def _si_value(expr: str, us: dict) -> float:
     return float(eval(expr, {"__builtins__": {}}, names))  # trusted, repo file
 
 
-@lru_cache(maxsize=None)
+@cache
 def _unit_table(path: str) -> tuple:
     with open(path, "rb") as f:
         raw = tomllib.load(f)
@@ -273,12 +284,17 @@ def _variables(p, raw_vars, unit_table, model_name, first_vr=0) -> list:
     return out
 
 
+def declaration_file(model: str) -> Path:
+    """Where ``model``'s declaration is: fmu_src/<model>/model.toml."""
+    return MODELS_DIR / model / DECLARATION_NAME
+
+
 def model_names() -> list:
-    """Every declared model (the files in wingflap/models/ but units.toml)."""
-    return sorted(p.stem for p in MODELS_DIR.glob("*.toml") if p.name != UNITS_FILE.name)
+    """Every declared model: the folders of fmu_src/ holding a model.toml, sorted."""
+    return sorted(p.parent.name for p in MODELS_DIR.glob(f"*/{DECLARATION_NAME}"))
 
 
-@lru_cache(maxsize=None)
+@cache
 def declaration(model: str | None = None) -> Declaration:
     """The parsed declaration of ``model`` (default: the plant), cached.
 
@@ -288,14 +304,19 @@ def declaration(model: str | None = None) -> Declaration:
     elif model.endswith(".toml") or "/" in model:
         p = Path(model)
     else:
-        p = MODELS_DIR / f"{model}.toml"
+        p = declaration_file(model)
     if not p.is_file():
         raise DeclarationError(f"no declaration {p} (models: {', '.join(model_names())})")
     with open(p, "rb") as f:
         raw = tomllib.load(f)
     us, unit_table = _unit_table(str(UNITS_FILE))
+    if "model" not in raw or "name" not in raw["model"]:
+        raise DeclarationError(f"{p}: no [model] name")
     meta = dict(raw["model"])
     name = meta["name"]
+    if p.name == DECLARATION_NAME and p.parent.name != name:
+        raise DeclarationError(f"{p}: [model] name = {name!r}, but the folder is {p.parent.name!r} "
+                               "(a model's folder is named as the model)")
     variables = []
     if meta.get("plant_parameters"):
         # The plant's parameters first, at the plant's value references, with its
@@ -315,7 +336,27 @@ def declaration(model: str | None = None) -> Declaration:
             if d not in inputs:
                 raise DeclarationError(f"{p}: output {v.name!r} depends on {d!r}, which is not an input")
     _check_model_exchange(p, meta, variables)
-    return Declaration(meta, us, unit_table, tuple(variables), p)
+    test = _check_test(p, raw.get("test", {}), variables)
+    return Declaration(meta, us, unit_table, tuple(variables), p, test)
+
+
+def _check_test(p, test: dict, variables: list) -> dict:
+    """The [test] table: parameters and inputs it names exist with that causality."""
+    by_name = {v.name: v for v in variables}
+    unknown = set(test) - {"parameters", "inputs", "tune"}
+    if unknown:
+        raise DeclarationError(f"{p}: [test] has unknown keys {sorted(unknown)} (parameters, inputs, tune)")
+    for key, causality in (("parameters", "parameter"), ("inputs", "input")):
+        for name, value in test.get(key, {}).items():
+            if name not in by_name or by_name[name].causality != causality:
+                raise DeclarationError(f"{p}: [test] {key} names {name!r}, which is not a declared {causality}")
+            if key == "inputs" and (not isinstance(value, list) or len(value) != 2):
+                raise DeclarationError(f"{p}: [test] inputs.{name} must be [a, b] (a + b sin(omega t))")
+    tune = test.get("tune")
+    if tune is not None and (not isinstance(tune, list) or len(tune) != 2 or tune[0] not in by_name
+                             or by_name[tune[0]].variability != "tunable"):
+        raise DeclarationError(f"{p}: [test] tune must be [name, value] of a tunable parameter, got {tune!r}")
+    return dict(test)
 
 
 def _check_model_exchange(p, meta: dict, variables: list) -> None:

@@ -1,5 +1,5 @@
-"""Where things are: the package's data (C sources, controller scripts, shipped
-scenarios) and dist/ (built FMUs).
+"""Where things are: the package's data (C sources and declarations, controller
+scripts, shipped scenarios) and dist/ (built FMUs).
 
 The data lives in the repository's top-level folders fmu_src/, controllers/
 and scenarios/; a wheel or a plain ``pip install .`` carries them inside the
@@ -26,7 +26,18 @@ def _data(name: str, marker: str) -> Path:
     return PACKAGE / name        # absent: whoever needs it raises MissingData naming it
 
 
-FMU_SRC = _data("fmu_src", "common")
+def _fmu_src() -> Path:
+    """$WINGFLAP_FMU_SRC (a folder of models of one's own beside common/; tests use a
+    temporary copy), else the installed or checked-out fmu_src/."""
+    env = os.environ.get("WINGFLAP_FMU_SRC")
+    return Path(env).resolve() if env else _data("fmu_src", "common")
+
+
+FMU_SRC = _fmu_src()
+# A model is a folder of FMU_SRC holding this declaration (wingflap.declarations);
+# the unit table of all models is FMU_SRC/common/UNITS.
+DECLARATION_NAME = "model.toml"
+UNITS_NAME = "units.toml"
 CONTROLLERS_SRC = _data("controllers", "fmu_common.py")
 SCENARIOS = _data("scenarios", ".")
 

@@ -30,9 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
+from wingflap.fmi.platforms import NATIVE
 
 TOOL = "wingflap"
-PLATFORM = "linux64"
+PLATFORM = NATIVE.fmi2     # the cross-check repository's folder of the binaries run here
 MAX_ROWS = 500          # cross-check rules: keep result files small (< 1000 rows, < 1 MB)
 REL_TOL = 1e-6          # a fresh run of the same FMU must reproduce the reference to this
 

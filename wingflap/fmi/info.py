@@ -13,6 +13,8 @@ import os
 from dataclasses import dataclass, field
 from functools import lru_cache
 
+from wingflap.fmi.platforms import NATIVE as _NATIVE
+
 
 @dataclass(frozen=True)
 class VariableInfo:
@@ -96,8 +98,8 @@ def model_info(path) -> ModelInfo:
 
 # ------------------------------------------------------------ the binary
 
-PLATFORM = "linux64"
-PLATFORM_FMI3 = "x86_64-linux"     # FMI 3.0's platform tuple folder
+PLATFORM = _NATIVE.fmi2            # the machine's own binaries folder (linux64)
+PLATFORM_FMI3 = _NATIVE.fmi3       # FMI 3.0's platform tuple folder (x86_64-linux)
 _EM_X86_64, _ET_DYN, _PT_LOAD = 62, 3, 1
 
 
@@ -141,7 +143,7 @@ def check_elf(data: bytes, what: str) -> None:
 def _binary_checked(path: str, mtime: float, model_identifier: str, platform: str = PLATFORM) -> None:
     import zipfile
 
-    member = f"binaries/{platform}/{model_identifier}.so"
+    member = f"binaries/{platform}/{model_identifier}{_NATIVE.suffix}"
     try:
         with zipfile.ZipFile(path) as zf:
             try:

@@ -20,31 +20,36 @@ What differs from the FMI 2.0 FMU (docs/layer/fmi3.md):
 * with Model Exchange, the states and derivatives the declaration gives
   (``derivative_of``) and the event indicators ``event_indicator[k]``
   (value references after the input derivatives);
-* the binary in ``binaries/x86_64-linux/``.
+* the binaries in ``binaries/x86_64-linux/``, ``binaries/x86_64-windows/`` and
+  ``binaries/aarch64-linux/`` (wingflap.fmi.platforms; a platform without its
+  cross compiler here is left out, said in one line).
 
 ``sources/`` holds build_native's generated ``variables.h`` unchanged (the
 glue derives the FMI 3.0-only value references from it), so the sources
 rebuild with fmpy compile or a plain cc as they are.
 
-``python3 -m wingflap.fmus.fmi3 LQR --dist /tmp/x`` builds one model into
-/tmp/x/LQR.fmu; ``python build_fmu.py`` puts all of them into dist/fmi3/.
+``wingflap build --flavour fmi3 --model LQR --dist /tmp/x`` builds one model
+into /tmp/x/fmi3/LQR.fmu; ``python build_fmu.py`` puts all of them into dist/fmi3/.
+
+Imports: wingflap.declarations, wingflap.paths, wingflap.fmi.platforms and
+wingflap.fmus.native (fmus layer).
 """
 from __future__ import annotations
 
-import argparse
 import shutil
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from lxml import etree
 
-from wingflap.fmus import native as _native
 from wingflap import declarations as decl
+from wingflap.fmi import platforms as plat
+from wingflap.fmus import native as _native
 from wingflap.fmus.native import BuildError
 from wingflap.paths import FMU_SRC
 
-PLATFORM = "x86_64-linux"          # FMI 3.0 platform tuple (FMI 2.0: linux64)
+PLATFORM = plat.NATIVE.fmi3        # the build machine's platform tuple (FMI 2.0: linux64)
+FMI_VERSION = "3.0"
 GLUE = "fmi3_glue.c"
 FMI2_GLUE = "fmi2_glue.c"
 GENERATION_TOOL = "wingflap.fmus.fmi3"
@@ -198,7 +203,7 @@ def model_description_xml(model: str) -> str:
         "canBeInstantiatedOnlyOncePerProcess": "false",
         "canGetAndSetFMUState": "true",
         "canSerializeFMUState": "true",
-        "providesDirectionalDerivatives": "false",
+        "providesDirectionalDerivatives": "true" if meta.get("directional_derivatives") else "false",
         "providesAdjointDerivatives": "false",
         "providesPerElementDependencies": "false",
     }
@@ -331,7 +336,7 @@ def stage(model: str, folder: Path) -> Path:
     c_names = sorted(p.name for p in src.glob("*.c"))
     (src / "buildDescription.xml").write_text(_native.build_description_xml(model, c_names))
     (folder / "modelDescription.xml").write_text(model_description_xml(model))
-    _native.compile_binary(model, src, folder / "binaries" / PLATFORM / f"{model}.so")
+    _native.compile_binaries(model, folder, FMI_VERSION)
     return folder
 
 
@@ -358,21 +363,3 @@ def ensure_built(dist: Path, force: bool = False, models=None) -> dict:
             build_fmu(model, Path(dist))
         out[model] = fmu
     return out
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m wingflap.fmus.fmi3", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("models", nargs="*", help="models to build (default: every native model)")
-    ap.add_argument("--dist", type=Path, default=None, help="output folder (default: dist/fmi3/)")
-    ap.add_argument("--force", action="store_true")
-    args = ap.parse_args(argv)
-    from wingflap.paths import flavour_dir
-    for model, path in ensure_built(args.dist or flavour_dir("fmi3"), force=args.force,
-                                    models=args.models or None).items():
-        print(f"{model:<16} {path}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

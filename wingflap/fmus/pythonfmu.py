@@ -15,24 +15,34 @@ registered (fmu_common.WingflapSlave), not from a declaration.
 """
 from __future__ import annotations
 
-import argparse
 import shutil
 import sys
 import tempfile
 import zipfile
 from pathlib import Path
 
+from wingflap import declarations as decl
+from wingflap.fmus.sources import available_models
 from wingflap.paths import CONTROLLERS_SRC, PACKAGE, flavour_dir
+
 # What the FMUs import from wingflap (nothing that needs fmpy/pythonfmu/matplotlib):
-# the laws, and the declarations (every model's: the slaves register their
-# variables from them, LQR/MBB also read the plant's parameters from WingFlap.toml).
-BUNDLED = ("__init__.py", "declarations.py", "physics/__init__.py", "physics/model.py",
-           "physics/control.py", "physics/loads.py",
-           *sorted(f"models/{p.name}" for p in (PACKAGE / "models").glob("*.toml")))
+# the laws, the declarations module and paths (which finds the declarations).
+BUNDLED = ("__init__.py", "paths.py", "declarations.py", "physics/__init__.py", "physics/model.py",
+           "physics/control.py", "physics/loads.py")
 COMMON = "fmu_common.py"
 
+
+def bundled_data() -> dict:
+    """{path in the bundled package: source file}: every model's declaration (the
+    slaves register their variables from them, LQR/MBB also read the plant's
+    parameters from WingFlap's) and the unit table, at fmu_src/<Model>/model.toml
+    and fmu_src/common/units.toml of the bundled package, where its paths finds them."""
+    files = {f"fmu_src/{m}/{decl.DECLARATION_NAME}": decl.declaration_file(m) for m in decl.model_names()}
+    files[f"fmu_src/common/{decl.UNITS_FILE.name}"] = decl.UNITS_FILE
+    return files
+
 # FMU name -> (script, extra controller files). The interface of each is its
-# declaration, wingflap/models/<name>.toml.
+# declaration, fmu_src/<name>/model.toml.
 FMUS = {
     "VelocityFeedback": ("velocity_feedback.py", ()),
     "LQR": ("lqr.py", ()),
@@ -52,7 +62,7 @@ def sources(name: str) -> list[Path]:
     script, extra = FMUS[name]
     files = [CONTROLLERS_SRC / script, CONTROLLERS_SRC / COMMON]
     files += [CONTROLLERS_SRC / f for f in extra]
-    files += [PACKAGE / f for f in BUNDLED]
+    files += [PACKAGE / f for f in BUNDLED] + list(bundled_data().values())
     files += [Path(__file__), PACKAGE / "fmus" / "description.py"]
     return files
 
@@ -89,12 +99,16 @@ def _stage_package(stage: Path) -> Path:
     for f in BUNDLED:
         (pkg / f).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(PACKAGE / f, pkg / f)
+    for f, src in bundled_data().items():
+        (pkg / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src, pkg / f)
     return pkg
 
 
 def build_one(name: str, dist: Path) -> Path:
     """Build dist/<name>.fmu from its sources (always)."""
-    from pythonfmu import FmuBuilder
+    from wingflap.extras import require
+    FmuBuilder = require("pythonfmu", what="the pythonfmu flavour")[0].FmuBuilder
 
     script, extra = FMUS[name]
     dist.mkdir(parents=True, exist_ok=True)
@@ -111,12 +125,13 @@ def build_one(name: str, dist: Path) -> Path:
     return target
 
 
-def ensure_built(dist: Path | None = None, force: bool = False) -> dict:
+def ensure_built(dist: Path | None = None, force: bool = False, models=None) -> dict:
     """{"VelocityFeedback": Path, "LQR": ..., "MBB": ..., "FLC": ..., "Disturbance": ...},
-    building only the FMUs that are missing or older than their sources."""
+    building only the FMUs that are missing or older than their sources.
+    models: only those of these that the flavour has (default: all)."""
     dist = Path(dist) if dist else flavour_dir("pythonfmu")
     built = {}
-    for name in FMUS:
+    for name in (FMUS if models is None else [m for m in FMUS if m in models]):
         fmu = dist / f"{name}.fmu"
         if force or is_stale(fmu, name):
             build_one(name, dist)
@@ -132,8 +147,6 @@ def _reserved_names() -> tuple[set, set]:
     by name into the one interpreter of the process, so two FMUs with a module of the
     same name would share the first one loaded), and the built-in models (a scenario's
     ``fmu = "LQR"`` means the built-in one)."""
-    from wingflap.fmus.native import available_models
-
     modules = {Path(s).stem for s, _ in FMUS.values()} | {Path(COMMON).stem, "wingflap", "pythonfmu"}
     names = set(FMUS) | set(available_models())
     return modules, names
@@ -150,7 +163,8 @@ def build_user_fmu(script, dist=None, extra_files=()) -> Path:
     without ``depends_on`` is said to depend on every input. dist: output folder
     (default: dist/). Raises UserFmuError naming what is wrong.
     """
-    from pythonfmu import FmuBuilder
+    from wingflap.extras import require
+    FmuBuilder = require("pythonfmu", what="the pythonfmu flavour")[0].FmuBuilder
 
     script = Path(script).expanduser().resolve()
     if not script.is_file():
@@ -201,18 +215,3 @@ def build_user_fmu(script, dist=None, extra_files=()) -> Path:
         target = dist / out.name
         shutil.move(str(out), target)
     return target
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m wingflap.fmus.pythonfmu", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--dist", type=Path, default=None)
-    ap.add_argument("--force", action="store_true")
-    args = ap.parse_args(argv)
-    for name, path in ensure_built(args.dist, args.force).items():
-        print(f"{name:<16} {path}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
