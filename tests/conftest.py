@@ -6,6 +6,14 @@ from pathlib import Path
 
 import pytest
 
+# `wingflap check` finds fmuCheck and fmusim only where it is told (PATH, an
+# option or these variables; issue 17): the tests tell it where the checkout's
+# independent tools are, when they are there
+_TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"
+for _var, _name in (("WINGFLAP_FMUCHECK", "fmuCheck"), ("WINGFLAP_FMUSIM", "fmusim")):
+    if (_TOOLS / _name).is_file():
+        os.environ.setdefault(_var, str(_TOOLS / _name))
+
 
 @pytest.fixture(scope="session")
 def dist(tmp_path_factory) -> Path:

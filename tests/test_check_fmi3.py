@@ -32,13 +32,16 @@ from pathlib import Path
 
 import pytest
 
-from wingflap.fmus import fmi3 as build_fmi3, native as build_native
 from wingflap.check import checks as check
+from wingflap.cli import check as cli
 from wingflap.fmi import host
+from wingflap.fmus import fmi3 as build_fmi3
+from wingflap.fmus import native as build_native
 
 MODELS = build_native.available_models()
-HAVE_TOOLS = check.SHARED_TOOLS.is_dir()
-needs_tools = pytest.mark.skipif(not HAVE_TOOLS, reason=f"no {check.SHARED_TOOLS}")
+TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"   # tests/conftest.py passes them on
+HAVE_TOOLS = TOOLS.is_dir()
+needs_tools = pytest.mark.skipif(not HAVE_TOOLS, reason=f"no {TOOLS}")
 STOP = 0.2          # s: the short runs (host_stop_time) of the single checks
 NOT_APPLICABLE = {"vdmcheck": "FMI 2.0 static semantics only", "fmucheck": "reads FMI 1.0/2.0 only",
                   "cosim": "loads FMI 1.0/2.0 only"}
@@ -67,7 +70,7 @@ def fmi3_check(fmi3_dist):
     args = [*map(str, fmi3_dist.values()), "--json"] + ([] if HAVE_TOOLS else ["--skip", "fmusim"])
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        code = check.main(args)
+        code = cli.main(args)
     return code, json.loads(out.getvalue())
 
 
@@ -113,7 +116,7 @@ def test_fmi3_model_checks(fmi3_check, fmi3_dist, model):
         assert got[name]["status"] == "n/a" and why in got[name]["detail"], got[name]
     assert "crosscheck" not in got          # only with --cross-check
     if not HAVE_TOOLS:
-        pytest.skip(f"no {check.SHARED_TOOLS}: fmusim not run")
+        pytest.skip(f"no {TOOLS}: fmusim not run")
     fmusim = got["fmusim"]
     assert fmusim["status"] == "pass", fmusim
     assert "--interface-type cs:" in fmusim["detail"]
@@ -123,18 +126,18 @@ def test_fmi3_model_checks(fmi3_check, fmi3_dist, model):
 def test_not_applicable_is_not_a_failure_but_an_unasked_skip_is(fmi3_dist, tmp_path, capsys):
     fmu = str(fmi3_dist["Actuator"])
     # fmusim not found: skipped, which fails; the n/a checks do not
-    assert check.main([fmu, "--json", "--fmusim", str(tmp_path / "nofmusim")]) == 1
+    assert cli.main([fmu, "--json", "--fmusim", str(tmp_path / "nofmusim")]) == 1
     doc = json.loads(capsys.readouterr().out)
     got = checks_of(doc, "Actuator")
     assert got["fmusim"]["status"] == "skipped" and not doc["ok"]
     assert {c: got[c]["status"] for c in NOT_APPLICABLE} == {c: "n/a" for c in NOT_APPLICABLE}
     # skipped on request: exit 0 with the n/a checks still n/a; --skip does not hide n/a
-    assert check.main([fmu, "--json", "--skip", "fmusim", "--skip", "cosim"]) == 0
+    assert cli.main([fmu, "--json", "--skip", "fmusim", "--skip", "cosim"]) == 0
     doc = json.loads(capsys.readouterr().out)
     got = checks_of(doc, "Actuator")
     assert doc["ok"] and got["fmusim"]["status"] == "skipped" and got["cosim"]["status"] == "n/a"
     # the text report says n/a and why
-    assert check.main([fmu, "--skip", "fmusim"]) == 0
+    assert cli.main([fmu, "--skip", "fmusim"]) == 0
     out = capsys.readouterr().out
     assert re.search(r"n/a\s+fmucheck .*reads FMI 1.0/2.0 only", out), out
     assert "(FMI 3.0 CS+ME)" in out

@@ -14,6 +14,7 @@ FMUs run a short experiment in the C host (~0.2 ms a step).
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import zipfile
@@ -22,15 +23,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wingflap.fmus import native as build_native
 from wingflap.check import checks as check
+from wingflap.cli import check as cli
 from wingflap.fmi import crosscheck
-from wingflap.physics import model
+from wingflap.fmus import native as build_native
 from wingflap.fmus.pythonfmu import FMUS as PYTHONFMU_NAMES
+from wingflap.physics import model
 
 NATIVE = build_native.available_models()
 PYTHONFMU_HOST_STOP = 0.5  # s of simulated time in the C host for pythonfmu FMUs
-needs_tools = pytest.mark.skipif(not check.SHARED_TOOLS.is_dir(), reason=f"no {check.SHARED_TOOLS}")
+TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"   # tests/conftest.py passes them on
+needs_tools = pytest.mark.skipif(not TOOLS.is_dir(), reason=f"no {TOOLS}")
 
 
 @pytest.fixture(scope="session")
@@ -67,8 +70,11 @@ def result(report, which):
 @pytest.mark.parametrize("which", [c for c in check.CHECKS if c != "crosscheck"])
 def test_plant_passes_every_check(plant_report, which):
     r = result(plant_report, which)
-    if which in ("fmucheck", "fmusim") and r.status == "skipped" and not check.SHARED_TOOLS.is_dir():
+    if r.status == "not installed":     # fmuCheck, fmusim, valgrind, wine: optional
         pytest.skip(r.detail)
+    if which == "host[aarch64-linux]":  # FMI 2.0 has no ARM platform
+        assert r.status == "n/a" and "FMI 2.0 names no aarch64" in r.detail, r.detail
+        return
     assert r.status == "pass", f"WingFlap: {which} {r.status}:\n{r.detail}"
 
 
@@ -149,7 +155,7 @@ def test_fmucheck_and_fmusim_catch_an_fmu_that_refuses_to_instantiate(fmus, tmp_
 def test_missing_tool_is_a_skip_that_fails(fmus, tmp_path, capsys):
     plant = str(fmus["WingFlap"])
     others = [a for c in ("validate", "vdmcheck", "host", "cosim") for a in ("--skip", c)]
-    assert check.main([plant, *others, "--fmucheck", str(tmp_path / "nofmuCheck"),
+    assert cli.main([plant, *others, "--fmucheck", str(tmp_path / "nofmuCheck"),
                        "--fmusim", str(tmp_path / "nofmusim"), "--json"]) == 1
     doc = json.loads(capsys.readouterr().out)
     got = {c["check"]: c for c in doc["fmus"][0]["checks"]}
@@ -160,7 +166,7 @@ def test_missing_tool_is_a_skip_that_fails(fmus, tmp_path, capsys):
 def test_not_an_fmu_fails_cleanly(tmp_path, capsys):
     junk = tmp_path / "junk.fmu"
     junk.write_bytes(b"not a zip")
-    assert check.main([str(junk)]) == 1
+    assert cli.main([str(junk)]) == 1
     assert "FAIL" in capsys.readouterr().out
 
 
@@ -168,21 +174,21 @@ def test_skip_and_json(fmus, capsys):
     plant = str(fmus["WingFlap"])
     # a missing VDMCheck2 jar is a skip, and an unrequested skip fails the run
     quick = ["--skip", "host", "--skip", "cosim", "--skip", "fmucheck", "--skip", "fmusim"]
-    assert check.main([plant, "--json", *quick, "--vdmcheck-jar", "/nonexistent/vdmcheck2.jar"]) == 1
+    assert cli.main([plant, "--json", *quick, "--vdmcheck-jar", "/nonexistent/vdmcheck2.jar"]) == 1
     doc = json.loads(capsys.readouterr().out)
     vdm = next(c for c in doc["fmus"][0]["checks"] if c["check"] == "vdmcheck")
     assert vdm["status"] == "skipped" and "does not exist" in vdm["detail"]
     assert doc["ok"] is False
     # skipped on request: passes
-    assert check.main([plant, "--json", *quick, "--skip", "vdmcheck"]) == 0
+    assert cli.main([plant, "--json", *quick, "--skip", "vdmcheck"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["ok"] and [c["status"] for c in doc["fmus"][0]["checks"]][0] == "pass"
 
 
 def test_usage_errors(capsys):
-    assert check.main([]) == 2
+    assert cli.main([]) == 2
     with pytest.raises(SystemExit):
-        check.main(["x.fmu", "--skip", "nosuchcheck"])
+        cli.main(["x.fmu", "--skip", "nosuchcheck"])
 
 
 # --------------------------------------------------------------- cross-check
@@ -244,10 +250,10 @@ def test_cross_check_detects_tampering(cross_dir, fmus, tmp_path):
 
 def test_check_command_reads_cross_check_dir(cross_dir, capsys):
     skip = [a for c in check.CHECKS if c != "crosscheck" for a in ("--skip", c)]
-    code = check.main(["--cross-check", str(cross_dir), *skip])
+    code = cli.main(["--cross-check", str(cross_dir), *skip])
     out = capsys.readouterr().out
     assert code == 0, out
-    assert out.count("pass     crosscheck") == len(NATIVE)
+    assert len(re.findall(r"^  pass +crosscheck ", out, re.M)) == len(NATIVE), out
 
 
 @pytest.mark.parametrize("flaw, caught, said", [
@@ -295,10 +301,54 @@ def test_check_passes_every_reference_fmu(capsys):
     fmi2Discard + fmi2Terminated, and Feedthrough, whose outputs include a String."""
     fmus = sorted(REFERENCE_FMUS.glob("*.fmu"))
     assert len(fmus) == 6
-    code = check.main([*map(str, fmus), "--json"])
+    code = cli.main([*map(str, fmus), "--json"])
     doc = json.loads(capsys.readouterr().out)
     failed = {f["model"]: [c for c in f["checks"] if c["status"] != "pass"] for f in doc["fmus"] if not f["ok"]}
     assert code == 0 and not failed, failed
     stair = next(f for f in doc["fmus"] if f["fmu"].endswith("Stair.fmu"))
     said = {c["check"]: c["detail"] for c in stair["checks"]}
     assert "where the FMU ended the run" in said["fmucheck"] and "where the FMU ended the run" in said["fmusim"]
+
+
+REFERENCE_MULTI = TOOLS / "reference-fmus-multi"
+
+
+@pytest.mark.skipif(not REFERENCE_MULTI.is_dir(), reason=f"{REFERENCE_MULTI} is absent")
+def test_check_passes_every_reference_fmu_fmi2_and_fmi3(capsys):
+    """The Reference-FMUs v0.0.41 for FMI 2.0 and 3.0, with Linux, Windows and
+    ARM binaries: every one passes (2 at a time, VDMCheck2 left out here: the
+    FMI 2.0 ones pass it in test_check_passes_every_reference_fmu).  FMI 3.0
+    Stair's terminate request that survives fmi3Reset is a legal end, Clocks
+    (Scheduled Execution only) is n/a for what needs CS or ME, and Roberts'
+    1e8 s default experiment is cut to 10^4 steps."""
+    from wingflap.check import limits
+    fmus = sorted(REFERENCE_MULTI.glob("fmi[23]/*.fmu"))
+    assert len(fmus) == 15
+    code = cli.main([*map(str, fmus), "--json", "--jobs", "2", "--skip", "vdmcheck"])
+    doc = json.loads(capsys.readouterr().out)
+    failed = {f["fmu"]: [(c["check"], c["status"], c["detail"]) for c in f["checks"]
+                         if c["status"] not in ("pass", "n/a", "not installed") and c["check"] != "vdmcheck"]
+              for f in doc["fmus"] if not f["ok"]}
+    assert code == 0 and not failed, failed
+
+    def checks(path_end):
+        entry = next(f for f in doc["fmus"] if f["fmu"].endswith(path_end))
+        return {c["check"]: c for c in entry["checks"]}
+    stair = checks("fmi3/Stair.fmu")
+    assert stair["host"]["status"] == "pass", stair["host"]
+    clocks = checks("fmi3/Clocks.fmu")
+    assert clocks["validate"]["status"] == clocks["symbols"]["status"] == "pass"
+    for name in ("host", "stepsize", "memcheck", "fmusim"):
+        assert clocks[name]["status"] == "n/a" and "Scheduled Execution" in clocks[name]["detail"], clocks[name]
+    roberts = checks("fmi3/Roberts.fmu")
+    if roberts["fmusim"]["status"] == "pass":
+        assert f"{limits.MAX_STEPS + 1} rows" in roberts["fmusim"]["detail"], roberts["fmusim"]
+    # every platform binary this machine can run was run
+    for f in doc["fmus"]:
+        got = {c["check"]: c for c in f["checks"]}
+        assert got["symbols"]["status"] == "pass", (f["fmu"], got["symbols"])
+        if f["fmi_version"] == "3.0" and f["interfaces"] != ["se"]:
+            arm = got["host[aarch64-linux]"]
+            assert arm["status"] in ("pass", "not installed"), (f["fmu"], arm)
+        if f["interfaces"] != ["se"]:
+            assert got["host[win64]"]["status"] in ("pass", "not installed"), (f["fmu"], got["host[win64]"])

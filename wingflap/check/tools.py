@@ -1,24 +1,28 @@
-"""The independent FMI hosts beside a checkout (../shared/fmi-tools): the FMU
-Compliance Checker (fmuCheck) and fmusim of the Reference-FMUs.  Find them, run
-one over an FMU's default experiment (co-simulation or Model Exchange), read
-their CSV output and judge a run.  ``wingflap check`` builds its fmucheck and
-fmusim checks on these; the tests call them directly.  Times in s.
+"""The independent FMI hosts ``wingflap check`` uses when they are installed:
+the FMU Compliance Checker (fmuCheck) and fmusim of the Reference-FMUs.  Find
+them (--fmucheck/--fmusim, $WINGFLAP_FMUCHECK/$WINGFLAP_FMUSIM, PATH: nowhere
+else), run one over an FMU's default experiment (co-simulation or Model
+Exchange; at most limits.MAX_STEPS steps), read their CSV output and judge a
+run.  The tests call them directly.  Times in s.
 """
 from __future__ import annotations
 
 import os
 import re
 import shutil
-import subprocess
 from pathlib import Path
 
+from wingflap.check import limits
 from wingflap.paths import REPO
 
-# Generous: the slowest check (a pythonfmu FMU in the C host, 9 runs to the
-# stop time) takes seconds; a hang must end as a failure, not block CI.
+# The wait for one program run when run_fmucheck / run_fmusim are called
+# directly (tests on a loaded machine), s; wingflap check's own limit is
+# limits.DEFAULT_TIMEOUT_S (--timeout).
 TIMEOUT_S = 300
-# Independent FMI hosts (fmuCheck, fmusim, FMI4j): not part of the project;
-# in a checkout they sit beside it (README there).
+# Where this project's own tests find the independent FMI hosts (fmuCheck,
+# fmusim, FMI4j; README there): beside a checkout.  Never a default of the
+# checker (find_tool does not look here); tests/conftest.py passes them on
+# through WINGFLAP_FMUCHECK and WINGFLAP_FMUSIM.
 SHARED_TOOLS = REPO.parent / "shared" / "fmi-tools"
 # What a host needs to run a pythonfmu FMU (wingflap.fmi.host.python_preload_env)
 # and a portable FMU must not: removed for the third-party tools.
@@ -45,44 +49,61 @@ def portable_env(base: dict | None = None) -> dict:
 
 # executable names tried on PATH, in order (the upstream release calls it fmuCheck.linux64)
 TOOL_NAMES = {"fmucheck": ("fmuCheck", "fmuCheck.linux64"), "fmusim": ("fmusim",)}
+TOOL_ENV = {"fmucheck": "WINGFLAP_FMUCHECK", "fmusim": "WINGFLAP_FMUSIM"}
+HOW_TO_GET = {
+    "fmucheck": "the FMU Compliance Checker 2.0.4: https://github.com/modelica-tools/FMUComplianceChecker/releases",
+    "fmusim": "fmusim: the Modelica Reference-FMUs release v0.0.39 (its fmusim-<platform>.zip), "
+              "https://github.com/modelica/Reference-FMUs/releases",
+}
+
+
+class NotInstalled(FileNotFoundError):
+    """An optional tool is nowhere the checker looks: not a failure by itself."""
 
 
 def find_tool(check_name: str, given: str | None = None) -> Path:
     """Path of the program behind check ``check_name`` ("fmucheck", "fmusim"):
-    ``given`` (--fmucheck/--fmusim), else on PATH, else in SHARED_TOOLS.
-    FileNotFoundError saying where it looked."""
+    ``given`` (--fmucheck/--fmusim), else $WINGFLAP_FMUCHECK/$WINGFLAP_FMUSIM,
+    else on PATH.  NotInstalled when it is in none of them (saying how to get
+    it); FileNotFoundError when a path given does not exist or cannot run."""
     names = TOOL_NAMES[check_name]
-    if given:
-        p = Path(given)
-        if not p.is_file():
-            raise FileNotFoundError(f"{names[0]} {given} does not exist")
-        if not os.access(p, os.X_OK):
-            raise FileNotFoundError(f"{names[0]} {given} is not executable")
-        return p
+    env = TOOL_ENV[check_name]
+    for where, path in ((f"--{check_name}", given), (f"${env}", os.environ.get(env))):
+        if path:
+            p = Path(path)
+            if not p.is_file():
+                raise FileNotFoundError(f"{names[0]} {path} ({where}) does not exist")
+            if not os.access(p, os.X_OK):
+                raise FileNotFoundError(f"{names[0]} {path} ({where}) is not executable")
+            return p
     for name in names:
         found = shutil.which(name)
         if found:
             return Path(found)
-    local = SHARED_TOOLS / names[0]
-    if local.is_file() and os.access(local, os.X_OK):
-        return local
-    raise FileNotFoundError(f"{names[0]} not found: not on PATH, not in {SHARED_TOOLS} "
-                            f"(--{check_name} PATH names it)")
+    raise NotInstalled(f"{names[0]} is not installed (not on PATH; --{check_name} PATH or ${env} names it): "
+                       f"{HOW_TO_GET[check_name]}")
 
 
 def experiment(md, stop_time: float | None = None) -> tuple[float, float, float]:
-    """(start, stop, step) of a run: the default experiment (stop: start + 1 s,
-    step: a thousandth of the run when not given); stop_time overrides stop."""
+    """(start, stop, step) of a run: the default experiment (stop: start + 1 s;
+    step: the CS fixedInternalStepSize of FMI 3.0, else a thousandth of the run,
+    when not given); stop_time overrides stop; at most limits.MAX_STEPS steps
+    (the Reference-FMUs' Roberts declares 1e8 s and makes 1e-6 s steps inside)."""
     de = md.defaultExperiment
     start = float(de.startTime) if de and de.startTime is not None else 0.0
     stop = float(de.stopTime) if de and de.stopTime is not None else start + 1.0
     if stop_time is not None:
         stop = float(stop_time)
-    step = float(de.stepSize) if de and de.stepSize is not None else (stop - start) / 1000
+    if de and de.stepSize is not None:
+        step = float(de.stepSize)
+    else:   # FMI 3.0 may name the FMU's own step; else a thousandth of the run
+        fixed = getattr(md.coSimulation, "fixedInternalStepSize", None) if md.coSimulation else None
+        step = float(fixed) if fixed else (stop - start) / 1000
+    stop, _ = limits.bounded_stop(start, stop, step)
     return start, stop, step
 
 
-def read_tool_csv(path: Path) -> tuple[list, "np.ndarray"]:
+def read_tool_csv(path: Path) -> tuple:
     """(column names, rows) of a CSV written by fmuCheck or fmusim: one
     header line of quoted names, "time" first, then numbers."""
     import csv
@@ -135,8 +156,8 @@ def run_fmucheck(fmu: Path, workdir: Path, tool: Path, stop_time: float | None =
         cmd += ["-n", "0"]
     if input_csv is not None:
         cmd += ["-i", str(input_csv)]
-    p = subprocess.run([*cmd, str(Path(fmu).resolve())], capture_output=True, text=True, timeout=timeout,
-                       env=portable_env())
+    p = limits.run([*cmd, str(Path(fmu).resolve())], timeout=timeout, env=portable_env(),
+                   what=f"fmuCheck -k {kind}")
     return dict(returncode=p.returncode, log=log.read_text(errors="replace") if log.is_file() else "",
                 stdout=p.stdout, stderr=p.stderr, csv=out, start=start, stop=stop, step=h, kind=kind)
 
@@ -144,7 +165,6 @@ def run_fmucheck(fmu: Path, workdir: Path, tool: Path, stop_time: float | None =
 def fmucheck_verdict(r: dict) -> tuple[bool, str]:
     """(passed, summary) of a run_fmucheck result: exit 0, the log's last line
     "0 Error(s)", and output rows up to the stop time."""
-    import re
     lines = [ln.strip() for ln in r["log"].strip().splitlines()]
     counts = {kind: n for n, kind in re.findall(r"^(\d+) (Warning|Error)\(s\)$", "\n".join(lines), re.M)}
     fmu_reported = re.search(r"(\d+) warning\(s\) and error\(s\)", r["log"])
@@ -197,8 +217,8 @@ def run_fmusim(fmu: Path, workdir: Path, tool: Path, stop_time: float | None = N
         cmd += ["--solver", "cvode"]
     for name, value in (start_values or {}).items():
         cmd += ["--start-value", name, repr(value) if isinstance(value, float) else str(value)]
-    p = subprocess.run([*cmd, str(Path(fmu).resolve())], capture_output=True, text=True, timeout=timeout,
-                       env=portable_env())
+    p = limits.run([*cmd, str(Path(fmu).resolve())], timeout=timeout, env=portable_env(),
+                   what=f"fmusim --interface-type {interface}")
     return dict(returncode=p.returncode, stdout=p.stdout, stderr=p.stderr, csv=out,
                 log=log.read_text(errors="replace") if log.is_file() else "", start=start, stop=stop, step=h,
                 interface=interface)

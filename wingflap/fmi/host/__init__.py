@@ -298,7 +298,7 @@ def run_host(host: Path, unzipdir: Path, *, stop: float, step: float, start: flo
 
 COSIM_LOOP_SOURCE = Path(__file__).resolve().with_name("cosim_loop.c")
 # -ffp-contract=off: no fused multiply-add, so that the loop rounds as Python does
-# (its Python twin in master.py must give bit-identical trajectories)
+# (its Python twin in wingflap/cosim/loops.py must give bit-identical trajectories)
 COSIM_LOOP_CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off",
                      "-Wall", "-Wextra", "-Werror"]
 

@@ -4,18 +4,18 @@
  * then hands this loop a plan (wf_plan_t): per FMU its component handle and
  * four FMI functions, the links between FMUs with their value references and
  * buffers, the step order, the time grid and the record array.  The loop makes
- * exactly the FMI calls of the Python loop in master.py, in the same order
+ * exactly the FMI calls of the Python loop (wingflap/cosim/loops.py), in the same order
  * with the same values (the tests hold the two to bit-identical trajectories),
  * and stops at the first status above fmi2Warning, leaving in the plan which
  * FMU, which call and which step; Python builds the message with the FMU's log.
  * The semantics (Gauss-Seidel/Jacobi, multi-rate, delays, input derivatives,
- * recording) are those of master.py's module docstring.
+ * recording) are those of docs/master.md.
  *
  * No allocation and no libc beyond memcpy: every buffer belongs to Python.
  * Compiled on first use by wingflap.host.compile_cosim_loop with
  * -ffp-contract=off, so that the one arithmetic expression on values,
  * v + d (t - t_f), rounds exactly as Python's.  The plan's layout is mirrored
- * by the ctypes structures in master.py (_CFmu, _CLink, _CRecord, _CPlan):
+ * by the ctypes structures in wingflap/cosim/plan.py (_CFmu, _CLink, _CRecord, _CPlan):
  * change both together.  Every integer is int64_t and every pointer 8 bytes,
  * so that the layout has no padding to get wrong.
  *
@@ -28,7 +28,7 @@
 
 #include "fmi2FunctionTypes.h"
 
-/* The failed call, reported in wf_plan_t.err_call (master.py: _CALL_NAMES). */
+/* The failed call, reported in wf_plan_t.err_call (wingflap/cosim/loops.py: _CALL_NAMES). */
 enum { CALL_GET = 0, CALL_GET_DER = 1, CALL_SET = 2, CALL_SET_DER = 3, CALL_DO_STEP = 4, CALL_RECORD = 5 };
 
 typedef struct {

@@ -196,8 +196,10 @@ static int do_step(Inst *in, long k, double t)
     end = st == fmi3Discard ? k : k + 1;
     if (end_steps >= 0) {
         if (end == end_steps) return 1;   /* the last step of a run cut to the FMU's end: asks again */
-        call_failed(in->label, "fmi3DoStep(t=%.17g) asks to terminate after %ld steps, but an earlier run "
-                    "ended after %ld", t, end, end_steps);
+        /* legal at any step (FMI 3.0 4.2.2); the caller leaves this run uncompared */
+        report(1, "end", "fmi3DoStep(t=%.17g) asks to terminate after %ld steps, an earlier run after %ld: "
+               "this run is not compared", t, end, end_steps);
+        short_end = end;
         return 0;
     }
     end_steps = end;

@@ -30,6 +30,9 @@
  *   bench      N     instead of the sequence: time N doSteps (fmi2_host
  *                    only; fmi3_host accepts 0 alone)                 (0)
  *   log        0|1   instantiate with loggingOn                        (0)
+ *   progress   PATH  keep the FMI call under way in PATH (memory-mapped,
+ *                    overwritten before each call: what a parent that had
+ *                    to kill a hanging host reads)                    (none)
  *
  * One round, with N instances (R rounds; the library is opened once, or once a
  * round with reload 1):
@@ -87,12 +90,15 @@
 #define WINGFLAP_HOST_COMMON_H
 
 #include <dlfcn.h>
+#include <fcntl.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <unistd.h>
 
 #define MAX_VARS 4096
 #define MAX_INSTANCES 8
@@ -119,7 +125,7 @@ typedef struct {
 } Var;
 
 typedef struct {
-    char library[4096], guid[256], resources[4096];
+    char library[4096], guid[256], resources[4096], progress[4096];
     double start, stop, step;
     int can_get_set, can_serialize, quick_exit, reload, log;
     int rounds, instances, together;
@@ -141,6 +147,32 @@ static Spec spec;
 static Api api;
 static int failures = 0;
 static int logged_errors = 0;
+
+/* The progress file (spec `progress PATH`): a page the kernel keeps when the
+ * host is killed, so no write can be lost and no call costs a system call. */
+#define PROGRESS_SIZE 512
+static char *progress_map = NULL;
+
+static void open_progress(void)
+{
+    int fd;
+    if (!spec.progress[0]) return;
+    fd = open(spec.progress, O_RDWR | O_CREAT | O_TRUNC, 0644);
+    if (fd < 0 || ftruncate(fd, PROGRESS_SIZE) != 0) { if (fd >= 0) close(fd); return; }
+    progress_map = mmap(NULL, PROGRESS_SIZE, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+    if (progress_map == MAP_FAILED) progress_map = NULL;
+    close(fd);
+}
+
+/* Say which FMI call starts now (no-op without a progress file). */
+static void at(const char *fmt, ...)
+{
+    va_list ap;
+    if (!progress_map) return;
+    va_start(ap, fmt);
+    vsnprintf(progress_map, PROGRESS_SIZE, fmt, ap);
+    va_end(ap);
+}
 
 /* --------------------------------------------------------- each host's */
 
@@ -261,6 +293,7 @@ static void read_spec(const char *path)
         if (!strcmp(key, "library")) snprintf(s->library, sizeof s->library, "%s", rest);
         else if (!strcmp(key, "guid")) snprintf(s->guid, sizeof s->guid, "%s", rest);
         else if (!strcmp(key, "resources")) snprintf(s->resources, sizeof s->resources, "%s", rest);
+        else if (!strcmp(key, "progress")) snprintf(s->progress, sizeof s->progress, "%s", rest);
         else if (!strcmp(key, "time")) NUMBERS(3, "%lf %lf %lf", &s->start, &s->stop, &s->step);
         else if (!strcmp(key, "state")) NUMBERS(2, "%d %d", &s->can_get_set, &s->can_serialize);
         else if (!strcmp(key, "quick_exit")) NUMBERS(1, "%d", &s->quick_exit);
@@ -344,6 +377,10 @@ static void print_outputs(int round, int inst, double t, const double *y)
  * for it. */
 static long end_steps = -1;
 static int ended_early = 0;
+/* A later run that the FMU ends at another step than the first (fmi3_host:
+ * terminateSimulation is legal at any step, e.g. the Reference-FMUs' Stair
+ * keeps its request over fmi3Reset): that run's comparison is not made. */
+static long short_end = -1;
 
 static long n_steps(void)
 {
@@ -358,6 +395,7 @@ static int instantiate(Inst *in, const char *label)
     in->state = NULL;
     in->y = calloc((size_t)spec.n_outputs + 1, sizeof(double));
     if (!in->y) usage_error("out of memory");
+    at(FMI "Instantiate (instance %s)", label);
     return new_instance(in, name);
 }
 
@@ -377,8 +415,11 @@ static int run_steps(Inst *in, int n, long k0, long k1, uint64_t *h, int print, 
     for (long k = k0; k < k1; k++) {
         double t = spec.start + (double)k * spec.step;
         for (int i = 0; i < n; i++) {
+            at(FMI "Set* of the inputs at t = %.10g s (instance %s)", t, in[i].label);
             if (!set_vars(&in[i], spec.inputs, spec.n_inputs, t)) return 0;
+            at(FMI "DoStep at t = %.10g s (instance %s, h = %g s)", t, in[i].label, spec.step);
             if (!do_step(&in[i], k, t)) return 0;
+            at(FMI "Get* of the outputs at t = %.10g s (instance %s)", t + spec.step, in[i].label);
             if (!get_outputs(&in[i], &h[i], t + spec.step)) return 0;
             if (print && ((k + 1) % spec.every == 0 || k + 1 == nsteps))
                 print_outputs(round, i, spec.start + (k + 1) * spec.step, in[i].y);
@@ -397,6 +438,7 @@ static int full_run(Inst *in, int n, int get_state, int print, int round)
     for (int i = 0; i < n; i++) in[i].head = h[i];
     if (get_state)
         for (int i = 0; i < n; i++) {
+            at(FMI_GET_STATE " (instance %s)", in[i].label);
             if (!call_ok(api.GetFMUState(in[i].c, &in[i].state), &in[i], FMI_GET_STATE "(t=%g)",
                          spec.start + mid * spec.step))
                 return 0;
@@ -437,6 +479,7 @@ static int state_checks(Inst *in, int round, int index, const double *ref)
     char name[64];
     int ok;
 
+    at(FMI_SET_STATE " and the FMU-state round trips (instance %s)", in->label);
     if (!call_ok(api.SetFMUState(in->c, in->state), in, FMI_SET_STATE)) return 0;
     call_passed(in->label, FMI_SET_STATE);
     if (!run_steps(in, 1, mid, steps, &h, 0, round)) return 0;
@@ -499,7 +542,10 @@ static int one_round(int round)
     for (int i = 0; i < n && ok; i++) {
         snprintf(label, sizeof label, "%d,%d", round, i);
         made = i + 1;
-        ok = instantiate(&in[i], label) && initialise(&in[i], 1);
+        ok = instantiate(&in[i], label);
+        at("the parameters, inputs and initialisation of instance %s (" FMI "SetupExperiment or "
+           FMI "EnterInitializationMode, set, exit) at t = %.10g s", label, spec.start);
+        ok = ok && initialise(&in[i], 1);
         if (ok) call_passed(label, INSTANTIATED ", %d parameters and %d inputs set, initialised",
                             spec.n_params, spec.n_inputs);
     }
@@ -519,19 +565,31 @@ static int one_round(int round)
     }
     for (int i = 0; i < n && ok && state; i++) ok = state_checks(&in[i], round, i, first[i]);
     for (int i = 0; i < n && ok; i++) {
+        at(FMI "Reset and initialisation again (instance %s)", in[i].label);
         ok = call_ok(api.Reset(in[i].c), &in[i], FMI "Reset") && initialise(&in[i], 1);
         if (ok) call_passed(in[i].label, FMI "Reset, initialised again");
     }
     ok = ok && full_run(in, n, 0, 0, round);
+    if (!ok && short_end >= 0) {     /* a legal end elsewhere: nothing to compare, go on */
+        for (int i = 0; i < n; i++) {
+            snprintf(name, sizeof name, "reset-rerun[%d,%d]", round, i);
+            report(1, name, "not compared: after " FMI "Reset the FMU ends the run after %ld steps, "
+                   "the first run after %ld (an end it may ask for at any step)", short_end, end_steps);
+        }
+        short_end = -1;
+        ok = 1;
+    } else
     for (int i = 0; i < n && ok; i++) {
         snprintf(name, sizeof name, "reset-rerun[%d,%d]", round, i);
         report(in[i].head == head[i] && in[i].tail == tail[i] && same_outputs(in[i].y, first[i]), name,
                "run after " FMI "Reset reproduces the first run bit-exactly");
     }
     for (int i = 0; i < n && ok; i++) {
+        at(FMI "Terminate (instance %s)", in[i].label);
         ok = call_ok(api.Terminate(in[i].c), &in[i], FMI "Terminate");
         if (ok) call_passed(in[i].label, FMI "Terminate");
     }
+    at(FMI "FreeInstance (round %d)", round);
     free_instances(in, made);
     if (ok)
         for (int i = 0; i < n; i++) call_passed(in[i].label, FMI "FreeInstance");
@@ -593,6 +651,8 @@ static int host_main(int argc, char **argv, const char *source)
 {
     if (argc != 2) usage_error("usage: %s SPEC (see the head of %s)", argv[0], source);
     read_spec(argv[1]);
+    open_progress();
+    at("dlopen of %s", spec.library);
     if (open_library()) {
 #if HAS_BENCH
         if (spec.bench > 0) bench();
