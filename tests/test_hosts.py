@@ -9,24 +9,38 @@ Per model (wingflap.fmus.native.available_models(), each built alone):
 - the hosts agree: one fixed run (N steps of H from t = 0, one parameter off
   its start value and every Real input held at a non-start constant, so
   that the outputs are not all zero) read from each host's output (fmuCheck
-  and fmusim: their CSV; FMI4j: its printout; libcosimpy: its last-value
-  observer; the C host: its rows) equals fmpy's run of the same FMU to 1e-12
-  of each output's largest magnitude over the run.  The same binary with the
-  same values must give the same numbers in any correct host, so this is a
-  test of the hosts' calling sequences and of the FMU's independence from
-  them (a wiring check of the FMU against itself, not of its physics).
-  fmuCheck cannot set parameters: its run holds the inputs (its -i file)
-  with every parameter at its start, against fmpy's run of the same.
+  and fmusim: their CSV; FMI4j: a row printer of our own on FMI4j,
+  tests/harness/Fmi4jRows.java; libcosimpy: its last-value observer after
+  each step; the C host: its rows) equals fmpy's run of the same FMU **bit
+  for bit, on every row of every output** (``==``).  The same binary called
+  with the same arguments must give the same numbers in any correct host, so
+  this is a test of the hosts' calling sequences and of the FMU's
+  independence from them (a wiring check of the FMU against itself, not of
+  its physics).  Same arguments: the hosts do not all call doStep(k H, H).
+  fmuCheck accumulates t += H and shortens its last step to end on the stop
+  time; fmusim passes h = (k + 1) H - k H; libcosim counts integer
+  nanoseconds, t_k = k 10^6 ns / 10^9, h = t_(k+1) - t_k.  Each is an ulp off
+  at some k, and an FMU given another t or h computes with it (the plant
+  re-discretises): up to 2.4e-15 of an output's peak against fmpy's k H,
+  which is what "agree to 2e-15" was.  So fmpy's reference for each host
+  makes that host's calls (``*_steps``), and fmuCheck's input file has a row
+  at each of its communication points (its linear interpolation between two
+  equal values is an ulp off between rows).
+  fmuCheck's CSV prints %.16E (17 digits, exact); fmusim's %.16g (16 digits:
+  the reference is compared as printed, ``printed_16g``).  fmuCheck cannot set
+  parameters: its run holds the inputs (its -i file) with every parameter at
+  its start, against fmpy's run of the same.  libcosimpy's observer has no
+  row before the first step: its rows 1..N are compared.
 
 fmuCheck, fmusim and FMI4j are those of ../shared/fmi-tools (README there);
-the tests that need them skip where that folder is absent.  FMI4j runs once
-per model (a JVM start, ~3 s; its first use fetches FMI4j with mvn).
+the tests that need them skip where that folder is absent.  FMI4j runs twice
+per model (the shared runner, and Fmi4jRows compiled against the jars it
+fetched: a JVM start, ~3 s each; the first use fetches FMI4j with mvn).
 """
 from __future__ import annotations
 
 import json
 import math
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -34,9 +48,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wingflap.fmus import native as build_native
 from wingflap.check import checks as check
 from wingflap.fmi import host
+from wingflap.fmus import native as build_native
 
 MODELS = build_native.available_models()
 TOOLS = check.SHARED_TOOLS
@@ -46,7 +60,8 @@ needs_tools = pytest.mark.skipif(not TOOLS.is_dir(), reason=f"no {TOOLS} (the in
 H = 1e-3          # s, the communication step of the fixed run (every model's default step)
 N = 50            # steps of the fixed run
 STOP = N * H
-RTOL = 1e-12      # of an output's largest |value| over the run
+RTOL = 0.0        # of an output's largest |value| over the run: bit for bit (the README's claim)
+LIBCOSIM_NS = 1_000_000   # H in libcosim's integer nanoseconds
 # FMI4j steps at t = (i + 1) h and refuses a step whose end passes the stop
 # time n h by one ulp (it does for n = 10): the fixed run must not.
 assert (N - 1) * H + H <= STOP
@@ -96,9 +111,47 @@ def real_outputs(md) -> list[str]:
     return [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
 
 
-def fmpy_run(fmu: Path, sets: dict) -> tuple[list, np.ndarray]:
+def libcosim_time(k: int) -> float:
+    """libcosim's k-th communication point (s): integer nanoseconds over 10^9, as
+    its std::chrono conversion to double seconds computes it."""
+    return (k * LIBCOSIM_NS) / 1e9
+
+
+def libcosim_steps() -> list:
+    """libcosim's (t, h) of each doStep: t_k = k 10^6 ns / 10^9 and h = t_(k+1) - t_k
+    in doubles (an ulp off H at some k; found by matching its outputs bit for bit
+    against the candidates, there being no call log)."""
+    return [(libcosim_time(k), libcosim_time(k + 1) - libcosim_time(k)) for k in range(N)]
+
+
+def fmucheck_steps() -> list:
+    """fmuCheck's (t, h) of each doStep: it accumulates t += H and makes its last
+    step end on the stop time, H - 3.5e-17 here (an ulp-level change of the
+    plant's discretisation: 1.8e-15 of beta_dot's peak if not called the same)."""
+    out, t = [], 0.0
+    while t < STOP and len(out) < N:
+        h = H if t + H <= STOP and len(out) < N - 1 else STOP - t
+        out.append((t, h))
+        t += h
+    return out
+
+
+def fmusim_steps() -> list:
+    """fmusim's (t, h) of each doStep: t_k = k H, h = (k + 1) H - k H (an ulp off H
+    at some k), read from its --log-fmi-calls log."""
+    return [(k * H, (k + 1) * H - k * H) for k in range(N)]
+
+
+def printed_16g(rows: np.ndarray) -> np.ndarray:
+    """The values as a CSV written with %.16g reads them back (fmusim's CSV: 16
+    significant digits, one fewer than a double needs)."""
+    return np.vectorize(lambda x: float(f"{x:.16g}"))(rows)
+
+
+def fmpy_run(fmu: Path, sets: dict, steps=None) -> tuple[list, np.ndarray]:
     """fmpy's FMU2Slave through the fixed run: (output names, rows [t, y...]),
-    stepping doStep(k H, H)."""
+    stepping doStep(k H, H), or doStep(t, h) for each (t, h) of steps (a host's
+    own communication points and step sizes)."""
     from fmpy import extract
     from fmpy.fmi2 import FMU2Slave
     md = check.model_description(fmu)
@@ -116,8 +169,8 @@ def fmpy_run(fmu: Path, sets: dict) -> tuple[list, np.ndarray]:
         s.enterInitializationMode()
         s.exitInitializationMode()
         rows = [[0.0, *s.getReal(outs)]]
-        for k in range(N):
-            s.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        for k, (t, h) in enumerate(steps or [(k * H, H) for k in range(N)]):
+            s.doStep(currentCommunicationPoint=t, communicationStepSize=h)
             rows.append([(k + 1) * H, *s.getReal(outs)])
         s.terminate()
         s.freeInstance()
@@ -127,14 +180,14 @@ def fmpy_run(fmu: Path, sets: dict) -> tuple[list, np.ndarray]:
     return names, np.array(rows)
 
 
-def disagreement(names: list, ref: np.ndarray, got_names: list, got: np.ndarray, last_only: bool = False) -> dict:
-    """{output: max |got - ref| / max |ref|}: rows at the same steps (every
-    row, or with last_only the last row of ref against got's one row); the
+def disagreement(names: list, ref: np.ndarray, got_names: list, got: np.ndarray, skip_first: bool = False) -> dict:
+    """{output: max |got - ref| / max |ref|} over every row (with skip_first,
+    ref's rows 1..N against got's N rows: a host with no row at t = 0); the
     scale is the output's largest |value| over the whole reference run.
     AssertionError when the rows or names do not match."""
     scale = np.max(np.abs(ref[:, 1:]), axis=0)
-    if last_only:
-        ref = ref[-1:]
+    if skip_first:
+        ref = ref[1:]
     assert len(got) == len(ref), f"{len(got)} rows, fmpy has {len(ref)}"
     assert np.allclose(got[:, 0], ref[:, 0], rtol=0, atol=1e-9), "the rows are not at the same times"
     out = {}
@@ -150,7 +203,7 @@ def assert_agree(model: str, host_name: str, errors: dict) -> None:
     worst = max(errors, key=errors.get)
     print(f"AGREE {model} {host_name}: max {errors[worst]:.3g} ({worst})")  # shown with pytest -s
     assert errors[worst] <= RTOL, (f"{model} in {host_name}: output {worst} differs from fmpy's run by "
-                                   f"{errors[worst]:.3g} of its largest |value| (all: {errors})")
+                                   f"{errors[worst]:.3g} of its largest |value|, on some row (all: {errors})")
 
 
 # ---------------------------------------------------------------- fixtures
@@ -191,8 +244,8 @@ def reference(fmu, values) -> tuple[list, np.ndarray]:
 
 @pytest.fixture(scope="module")
 def reference_inputs_only(fmu, values) -> tuple[list, np.ndarray]:
-    """fmpy's fixed run with every parameter at its start (fmuCheck's)."""
-    return fmpy_run(fmu, values[1])
+    """fmpy's fixed run with every parameter at its start, called as fmuCheck calls it."""
+    return fmpy_run(fmu, values[1], steps=fmucheck_steps())
 
 
 class Job:
@@ -294,9 +347,12 @@ def test_fmucheck_agrees(fmu, work, md, values, reference_inputs_only):
     if inputs:
         csv_in = work / "fmucheck_in.csv"
         cols = list(inputs)
-        # two rows, the same values: the input is constant however it is interpolated
+        # a row at each of fmuCheck's own communication points, the same values: it interpolates
+        # linearly between rows, which between two equal values is off by an ulp (measured: up to
+        # 7e-16 of a peak with rows at 0 and STOP only), and exact on a row
+        times = [t for t, _ in fmucheck_steps()] + [STOP]
         csv_in.write_text(",".join(['"time"'] + [f'"{c}"' for c in cols]) + "\n"
-                          + "\n".join(",".join([repr(t)] + [repr(inputs[c]) for c in cols]) for t in (0.0, STOP))
+                          + "\n".join(",".join([repr(t)] + [repr(inputs[c]) for c in cols]) for t in times)
                           + "\n")
     r = check.run_fmucheck(fmu, work, tool("fmucheck"), stop_time=STOP, step=H, input_csv=csv_in,
                            every_step=True)
@@ -307,9 +363,11 @@ def test_fmucheck_agrees(fmu, work, md, values, reference_inputs_only):
 
 
 @needs_tools
-def test_fmusim_agrees(fmu, work, md, values, reference):
-    names, ref = reference
+def test_fmusim_agrees(fmu, work, md, values):
+    """Against fmpy called as fmusim calls it, each value as fmusim's %.16g CSV prints it."""
     params, inputs = values
+    names, ref = fmpy_run(fmu, {**params, **inputs}, steps=fmusim_steps())
+    ref = np.column_stack([ref[:, 0], printed_16g(ref[:, 1:])])
     r = check.run_fmusim(fmu, work, tool("fmusim"), stop_time=STOP, step=H, start_values={**params, **inputs})
     ok, summary = check.fmusim_verdict(r)
     assert ok, summary
@@ -334,24 +392,28 @@ vars = {v.name.decode() if isinstance(v.name, bytes) else v.name: v for v in ex.
 for name, value in sets.items():
     assert ex.real_initial_value(index, vars[name].reference, value), name
 outputs = [name for name, v in vars.items() if v.causality == 2 and v.type == 0]  # output, Real
-assert ex.step(n), "cosim_execution_step failed"
-t = ex.status().current_time / 1e9
-values = obs.last_real_values(index, [vars[o].reference for o in outputs])
-print(json.dumps({"t": t, "values": dict(zip(outputs, values))}))
+refs = [vars[o].reference for o in outputs]
+rows = []
+for _ in range(n):                      # one step at a time: the observer's values after each
+    assert ex.step(1), "cosim_execution_step failed"
+    rows.append([ex.status().current_time / 1e9, *obs.last_real_values(index, refs)])
+print(json.dumps({"outputs": outputs, "rows": rows}))
 """
 
 
-def test_libcosimpy_agrees(fmu, md, values, reference):
+def test_libcosimpy_agrees(fmu, md, values):
+    """Every step's outputs, against fmpy called at libcosim's time points (module docstring)."""
     params, inputs = values
     p = subprocess.run([sys.executable, "-c", COSIM_RUN, str(fmu), repr(H), str(N),
                         json.dumps({**params, **inputs})], capture_output=True, text=True, timeout=120,
                        env=check.portable_env())
     assert p.returncode == 0, p.stderr[-3000:]
     doc = json.loads(p.stdout.strip().splitlines()[-1])
-    assert abs(doc["t"] - STOP) < 1e-9, doc["t"]
-    names, ref = reference
-    got = np.array([[STOP] + [doc["values"][n] for n in names]])
-    assert_agree(md.modelName, "libcosimpy", disagreement(names, ref, ["time", *names], got, last_only=True))
+    got = np.array(doc["rows"])
+    assert got.shape[0] == N and abs(got[-1, 0] - STOP) < 1e-9, got[:, 0]
+    names, ref = fmpy_run(fmu, {**params, **inputs}, steps=libcosim_steps())
+    assert_agree(md.modelName, "libcosimpy", disagreement(names, ref, ["time", *doc["outputs"]], got,
+                                                          skip_first=True))
 
 
 def test_c_host_agrees(fmu, work, md, values, reference):
@@ -387,11 +449,36 @@ def test_vdmcheck_passes(jvm):
     assert r.status == "pass", r.detail
 
 
+@pytest.fixture(scope="session")
+def fmi4j_rows_runner(tmp_path_factory) -> list:
+    """The command prefix of tests/harness/Fmi4jRows.java, compiled against the FMI4j jars
+    that ../shared/fmi-tools/fmi4j/run fetched (its cache; the fmi4j fixture ran it first)."""
+    import os
+    import shutil
+    cache = Path(os.environ.get("FMI4J_CACHE") or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+                 / "fmi4j-runner")
+    if not (cache / "lib").is_dir() or shutil.which("javac") is None:
+        pytest.skip(f"no FMI4j jars in {cache / 'lib'} or no javac")
+    out = tmp_path_factory.mktemp("fmi4j_rows")
+    src = Path(__file__).parent / "harness" / "Fmi4jRows.java"
+    p = subprocess.run(["javac", "-cp", f"{cache / 'lib'}/*", "-d", str(out), str(src)], capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return ["java", f"-Dlog4j.configuration=file:{FMI4J.parent / 'log4j.properties'}", "-cp",
+            f"{out}:{cache / 'lib'}/*", "Fmi4jRows"]
+
+
 @needs_tools
-def test_fmi4j_agrees(fmi4j, md, reference):
-    """FMI4j prints every Real output after the last step (%.17g: exact)."""
-    assert fmi4j.returncode == 0, fmi4j.stdout[-2000:]
-    printed = dict(re.findall(r"^(\S+) = (\S+)$", fmi4j.stdout, re.M))
+def test_fmi4j_agrees(fmi4j, fmi4j_rows_runner, fmu, work, md, values, reference):
+    """FMI4j's every row (Fmi4jRows.java prints each output at %.17g: exact) against fmpy's."""
+    assert fmi4j.returncode == 0, fmi4j.stdout[-2000:]     # FMI4j is fetched and runs
+    params, inputs = values
+    sets = [f"{k}={v!r}" for k, v in {**params, **inputs}.items()]
+    p = subprocess.run([*fmi4j_rows_runner, str(fmu), str(N), repr(H), *sets], cwd=work, capture_output=True,
+                       text=True, timeout=300, env=check.portable_env())
+    assert p.returncode == 0 and "FMI4J ROWS OK" in p.stdout, p.stdout[-2000:] + p.stderr[-2000:]
+    lines = p.stdout.splitlines()
+    got_names = ["time", *next(x for x in lines if x.startswith("names ")).split()[1:]]
+    got = np.array([[float(v) for v in x.split()[1:]] for x in lines if x.startswith("row ")])
     names, ref = reference
-    got = np.array([[STOP] + [float(printed[n]) for n in names]])
-    assert_agree(md.modelName, "FMI4j", disagreement(names, ref, ["time", *names], got, last_only=True))
+    assert_agree(md.modelName, "FMI4j", disagreement(names, ref, got_names, got))

@@ -16,7 +16,8 @@ from wingflap.physics import model
 from wingflap.cosim import scenario as S
 from wingflap import units as U
 from wingflap.paths import SCENARIOS
-from wingflap.report import checks, main, runs
+from wingflap.cli.report import main
+from wingflap.report import checks, runs
 from wingflap.report.figures import FIGURES
 
 MODELS = ["WingFlap", "VelocityFeedback", "LQR", "MBB", "FLC", "FuzzyPD", "Disturbance", "Actuator"]   # the report uses them all

@@ -19,12 +19,13 @@ import math
 import numpy as np
 import pytest
 
-from wingflap.physics import control, flutter, model
 from wingflap.cosim import master
 from wingflap.cosim import scenario as S
+from wingflap.physics import control, flutter, model
 from wingflap.report import digital_linear as DL
 from wingflap.report import digital_runs as R
 from wingflap.report import digital_study as St
+from wingflap.report import digital_thresholds as TH
 from wingflap.report import linear
 from wingflap.report.signals import STABLE_RATE
 
@@ -158,8 +159,15 @@ def test_cosimulated_verdict_matches_the_eigenvalues(dist):
 def test_boundary_text_and_ranges():
     assert St.fmt_b(None) == "> 2.5" and St.fmt_b(0.5) == "< 0.5" and St.fmt_b(1.01234) == "1.0123"
     assert St.fmt_cosim({"stable_up_to": None, "first_unstable": 0.5}) == "< 0.5"
-    assert St.keeps_from([(50, 1.001), (100, 1.0095), (200, 1.01)], 0.01) == 100
-    assert St.keeps_from([(50, 1.001), (100, 1.002)], 0.01) is None
+    iv = TH.intervals(lambda x: x < 3.0 or 5.0 < x < 7.0, 1.0, 10.0, 21, xtol=1e-3)
+    assert len(iv) == 2 and iv[0][0] == 1.0 and iv[1][1] != 10.0
+    assert np.allclose([iv[0][1], iv[1][0], iv[1][1]], [3.0, 5.0, 7.0], rtol=0, atol=5e-4), iv
+    assert TH.intervals(lambda x: x > 4.0, 1.0, 10.0, 21)[-1][1] == 10.0
+    assert TH.fmt_set([(83.17, 1000.0)], 50.0, 1000.0) == "from 83.2 Hz"
+    assert TH.fmt_set([(50.0, 1000.0)], 50.0, 1000.0) == "at every rate from 50 Hz"
+    assert TH.fmt_set([(50.0, 54.49)], 50.0, 1000.0) == "up to 54.5 Hz"
+    assert TH.fmt_set([(50.0, 54.49), (73.18, 261.01)], 50.0, 1000.0) == "at 50-54.5 Hz and 73.2-261.0 Hz"
+    assert TH.fmt_set([], 4.0, 200.0, "f_n") == "at no f_n in 4-200 Hz"
     with pytest.raises(ValueError, match="delay"):
         DL.closed_loop(np.eye(1), np.ones(1), [1.0], -1)
     with pytest.raises(ValueError, match="whole multiple"):
@@ -187,3 +195,63 @@ def test_section_builds_and_renders(native_dist, tmp_path, monkeypatch):
     write_json(tmp_path / "d.json", s.data)
     for law in R.LAWS:
         assert s.data["readings"][law][:1].isupper() and s.data["readings"][law].endswith(".")
+
+
+# ------------------------------------------------------------------ the bisected thresholds, recomputed
+
+def _independent_rho(k: float, f_s: float, delay: int) -> float:
+    """Spectral radius of the LQR's sampled-data loop at k V_F, f_s Hz, `delay` samples, built
+    here from scipy.signal.cont2discrete (zero-order hold) and numpy's eigenvalues, not from the
+    report's digital_linear: x_(j+1) = Ad x_j + Bd u_(j-d), u_j = -K x_j."""
+    import scipy.signal
+    p = dict(P0, V=k * V_F)
+    ss = model.state_space(p)
+    A, B = ss.A[:8, :8], ss.B[:8, :1]
+    K = control.lqr_design(p, q_disp=1.0, r_u=1e-6).K_state[:8]
+    Ad, Bd, *_ = scipy.signal.cont2discrete((A, B, np.eye(8), np.zeros((8, 1))), 1.0 / f_s, method="zoh")
+    if delay == 0:
+        M = Ad - Bd @ K[None, :]
+    else:
+        M = np.block([[Ad, np.zeros((8, delay - 1)), Bd],
+                      [-K[None, :], np.zeros((1, delay))],
+                      [np.zeros((delay - 1, 8)), np.eye(delay - 1), np.zeros((delay - 1, 1))]])
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def _root(k, delay, a, b):
+    import scipy.optimize
+    return scipy.optimize.brentq(lambda f: _independent_rho(k, f, delay) - 1.0, a, b, xtol=1e-6)
+
+
+LQR_LIN = DL.LinearLaw("lqr", (1.0, 1e-6))
+
+
+def test_lqr_keep_threshold_is_the_independent_loops():
+    """The rate from which the LQR with one sample of delay keeps 90 % of its margin (its
+    continuous loop is stable to 2.5 V_F: margin 1.5, kept when the boundary is >= 2.35 V_F),
+    against the rate at which the independently built loop reaches rho = 1 at 2.35 V_F."""
+    with DL.one_blas_thread():
+        t = TH.rate_thresholds(LQR_LIN, V_F, None, 1, St.KEEP, 41)
+    assert t["keep_V"] == pytest.approx(2.35, abs=1e-12)
+    (a, b), = t["keeps"]
+    assert b == 1000.0
+    f_star = _root(2.35, 1, 240.0, 290.0)
+    print(f"LQR, delay 1: keeps 90 % from {a:.4f} Hz (bisected), independent {f_star:.4f} Hz")
+    assert abs(a - f_star) <= TH.XTOL_HZ / 2 + 1e-4
+    # what it means: just above, stable at every speed up to 2.35 V_F; just below, unstable there
+    assert all(_independent_rho(k, f_star + 0.5, 1) < 1 for k in np.arange(0.5, 2.351, 0.05))
+    assert _independent_rho(2.35, f_star - 0.5, 1) > 1
+
+
+def test_lqr_two_sample_stability_at_half_v_f_is_a_window():
+    """With two samples of delay the LQR at 0.5 V_F is unstable up to ~54.5 Hz, stable in a
+    window up to ~73.2 Hz, unstable again up to ~261 Hz: the report's intervals against the
+    independently built loop's rho = 1 crossings."""
+    with DL.one_blas_thread():
+        t = TH.rate_thresholds(LQR_LIN, V_F, None, 2, St.KEEP, 41)
+    dead = t["dead"]
+    assert len(dead) == 2 and dead[0][0] == 50.0, dead
+    want = [_root(0.5, 2, 50.0, 60.0), _root(0.5, 2, 65.0, 80.0), _root(0.5, 2, 200.0, 300.0)]
+    print(f"LQR, delay 2, unstable at 0.5 V_F: {dead}; independent edges {want}")
+    assert np.allclose([dead[0][1], dead[1][0], dead[1][1]], want, rtol=0, atol=TH.XTOL_HZ / 2 + 1e-4)
+    assert _independent_rho(0.5, 0.5 * (want[0] + want[1]), 2) < 1 < _independent_rho(0.5, 100.0, 2)

@@ -3,18 +3,21 @@
 repeated titles, whole quotes, unique ids."""
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
 import pytest
 
-from wingflap.report import cli, doc, paper, render
+from wingflap.report import doc, paper, render
 from wingflap.report.figures import BY_NUMBER, FIGURES
 
-PAPER = Path("/work/shared/seed/000_6b60f48315a6a14a.txt")    # where the project's copy lives, if any
+# the project's copy of the paper, beside the checkout (../shared/seed/), or WINGFLAP_PAPER
+PAPER = Path(os.environ.get("WINGFLAP_PAPER")
+             or Path(__file__).resolve().parents[2] / "shared" / "seed" / "000_6b60f48315a6a14a.txt")
 
 
-@pytest.mark.skipif(not PAPER.exists(), reason="the paper's text is not on this machine")
+@pytest.mark.skipif(not PAPER.exists(), reason=f"no {PAPER} (the paper's text; set WINGFLAP_PAPER to its path)")
 def test_every_stored_quote_is_verbatim_in_the_paper():
     assert paper.check_against(PAPER) == len(list(paper.load().strings()))
 
@@ -26,7 +29,8 @@ def test_a_quote_missing_from_the_paper_is_named(tmp_path):
         paper.check_against(f)
     with pytest.raises(paper.QuoteError, match="cannot read the paper"):
         paper.check_against(tmp_path / "missing.txt")
-    assert cli.main(["--paper", str(f), "--out", str(tmp_path / "r")]) == 1
+    from wingflap.cli import report as report_cli
+    assert report_cli.main(["--paper", str(f), "--out", str(tmp_path / "r")]) == 1
 
 
 def test_quotes_are_whole_sentences_and_every_figure_has_them():
@@ -53,7 +57,7 @@ def test_display_removes_tags_and_stray_spaces_but_keeps_the_words():
     def norm(s):
         s = re.sub(r"\\mathrm\{(\w+)\}_\{", r"\1", s)
         return re.sub(r"[\s${}^]|<su[bp]>|</su[bp]>", "", s)
-    for n, fig in paper.load().figures.items():
+    for fig in paper.load().figures.values():
         for q in fig.passages:
             assert norm(paper.display(q.text())) == norm(q.text())
 
@@ -78,7 +82,8 @@ def test_a_page_renders_to_markdown_and_html():
     s = doc.Section("one", "First section", [doc.p("See [below](#two)."), doc.h("A figure", "fig1"),
                     doc.panel([doc.figure("a.png", "Figure 1. A plot.", "a plot")],
                               [doc.quote(r"the caption $V_f > V_F$", "caption"),
-                               doc.checks([{"statement": "it holds", "status": "holds", "evidence": "1 < 2", "why": ""}]),
+                               doc.checks([{"statement": "it holds", "status": "holds", "evidence": "1 < 2",
+                                            "why": ""}]),
                                doc.verdict("reproduced")]),
                     doc.table(["a | b", "c"], [["1", "2"]])], number=1)
     t = doc.Section("two", "Second", [doc.p("end")], number=2)

@@ -26,8 +26,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from wingflap.physics import model
+
 from . import digital_linear as DL
 from . import digital_runs as R
+from . import digital_thresholds as TH
 from .linear import PLANT_ZETA_BETA
 from .signals import STABLE_RATE
 
@@ -93,7 +95,8 @@ def eigen(spec: dict, V_F: float, g: Grids) -> dict:
             for f, k in SERVO_LINES:
                 key = f"{f:g} Hz, delay {k}"
                 d["servo"][key] = {"none": _b(lin, V_F, R.Setup(f, k), g.scan)["V"],
-                                   "by_f_n": [dict(f_n_hz=s, **_b(lin, V_F, R.Setup(f, k, s), g.scan)) for s in g.servos]}
+                                   "by_f_n": [dict(f_n_hz=s, **_b(lin, V_F, R.Setup(f, k, s), g.scan))
+                                              for s in g.servos]}
             pts = {}
             for s in cosim_points(g):
                 e = {"rho_1": _b(lin, V_F, s, g.scan)["V"],
@@ -103,6 +106,7 @@ def eigen(spec: dict, V_F: float, g: Grids) -> dict:
                     e["rho_1_coupled"] = _b(lin, V_F, s, g.scan, coupled_at=R.MASTER_STEP)["V"]
                 pts[s.label()] = e
             d["points"] = pts
+            d["thresholds"] = thresholds(lin, V_F, d, g)
             out[name] = d
         # the LQR designed once at V_F (the design-speed choice, argued with these)
         fixed = DL.LinearLaw("lqr", spec["LQR"]["linear"].values, 1.0)
@@ -111,6 +115,17 @@ def eigen(spec: dict, V_F: float, g: Grids) -> dict:
             "points": {s.label(): {"rho_1": _b(fixed, V_F, s, g.scan)["V"]}
                        for s in (R.Setup(f, k) for f in TABLE_RATES for k in (0, 1, 2))}}
     return out
+
+
+def thresholds(lin, V_F: float, d: dict, g: Grids) -> dict:
+    """The bisected rate and f_n thresholds of one law (digital_thresholds): per
+    delay over 50 Hz-1 kHz, and per servo line over the servo grid's range."""
+    quick = g.scan < 41
+    return {"rates": {str(k): TH.rate_thresholds(lin, V_F, d["continuous"], k, KEEP, g.scan, quick, (LO, HI),
+                                                 min(g.rates), max(g.rates)) for k in (0, 1, 2)},
+            "servo": {key: TH.servo_thresholds(lin, V_F, f, k, d["servo"][key]["none"], KEEP, g.scan, quick, (LO, HI),
+                                               min(g.servos), max(g.servos))
+                      for key, (f, k) in zip(d["servo"], SERVO_LINES)}}
 
 
 def agreement(spec: dict, V_F: float, points: list, found: list, eig: dict) -> list:
@@ -211,20 +226,6 @@ def _margin(V) -> float:
     return _y(V) - 1.0
 
 
-def _keeps(V, ref: float) -> bool:
-    """A boundary that keeps at least KEEP of the margin ref (> 0) above V_F."""
-    return V is None or (V > LO and _margin(V) >= KEEP * ref)
-
-
-def keeps_from(xs: list, ref: float):
-    """xs: [(x, V)] ascending in x: the lowest x from which on every V keeps
-    KEEP of ref; None when not even the last does."""
-    j = len(xs)
-    while j > 0 and _keeps(xs[j - 1][1], ref):
-        j -= 1
-    return None if j == len(xs) else xs[j][0]
-
-
 def _samples(k) -> str:
     return f"{k} sample" + ("" if int(k) == 1 else "s")
 
@@ -248,12 +249,21 @@ def _saturation(cos: dict, bound: float) -> str:
         return "its command reaches its bound in every run"
     if last:
         return (f"in the last stable run of each point its command peaks at {min(last):.2f}-{max(last):.2f} of its "
-                "bound, so what differs from its linearisation is the rule base's shape at this amplitude, not the bound")
+                "bound, so what differs from its linearisation is the rule base's shape at this amplitude, "
+                "not the bound")
     return f"its command peaks at {min(every):.2f}-{max(every):.2f} of its bound"
 
 
+def _fn(iv: list, rng) -> str:
+    """A set of servo f_n as words: 'with f_n from 47.5 Hz', 'at no f_n in 4-200 Hz'."""
+    t = TH.fmt_set(iv, *rng, what="f_n")
+    return t if t.startswith(("at no", "at every")) else "with f_n " + t
+
+
 def reading(name: str, e: dict, cos: dict, law: dict, realistic_hz: float) -> str:
-    """The designer's sentence for one law: only what its numbers show.
+    """The designer's sentence for one law: only what its numbers show.  Rate and
+    f_n thresholds are the bisected ones (e["thresholds"]), the boundaries' span
+    the grid's.
 
     e: its eigen() entry; cos: {setup label: co-simulated bracket dict}; law: its
     digital_runs.laws() entry."""
@@ -261,44 +271,45 @@ def reading(name: str, e: dict, cos: dict, law: dict, realistic_hz: float) -> st
     cont = e["continuous"]
     ref = _margin(cont)
     rates = e["rates"]
+    th = e["thresholds"]
     parts = []
     what = "stable to the range's end, 2.5 V_F" if cont is None else f"boundary {fmt_b(cont)} V_F"
+    lin = "eigenvalues of its small-motion linearisation throughout; " if bounded else ""
     if ref > 0:
         need = []
-        for k in sorted(rates):
-            xs = sorted((x["rate_hz"], x["V"]) for x in rates[k])
-            f = keeps_from(xs, ref)
-            need.append((f"at no rate up to {xs[-1][0]:g} Hz" if f is None else
-                         f"{'at every rate from' if f == xs[0][0] else 'from'} {f:g} Hz", k))
-        parts.append(f"it keeps at least {100 * KEEP:.0f} % of the continuous law's margin above V_F ({what}; "
+        for k in sorted(th["rates"]):
+            t = th["rates"][k]
+            need.append((TH.fmt_set(t["keeps"], *t["range_hz"]), k))
+        parts.append(f"it keeps at least {100 * KEEP:.0f} % of the continuous law's margin above V_F ({lin}{what}; "
                      f"fastest closed-loop pole at V_F |lambda| = {e['fastest_pole_rad_s']:.0f} rad/s, "
                      f"{e['fastest_pole_rad_s'] / (2 * math.pi):.1f} Hz) " + _by_value(need))
     else:
-        parts.append(f"the continuous law's boundary is {fmt_b(cont)} V_F: no margin above V_F")
-    dead = [(f"up to {max(lows):g} Hz", k) for k in sorted(rates)
-            for lows in [[x["rate_hz"] for x in rates[k] if x["V"] is not None and x["V"] <= LO]] if lows]
+        parts.append(f"the continuous law's boundary is {fmt_b(cont)} V_F ({lin.rstrip('; ') or 'eigenvalues'}): "
+                     "no margin above V_F")
+    dead = [(TH.fmt_set(t["dead"], *t["range_hz"])
+             + (" (stable at 0.5 V_F in between)" if len(t["dead"]) > 1 else ""), k)
+            for k, t in sorted(th["rates"].items()) if t["dead"]]
     if dead:
-        parts.append("it is unstable already at 0.5 V_F, below the open loop's flutter speed, at rates "
+        parts.append("it is unstable already at 0.5 V_F, below the open loop's flutter speed, "
                      + _by_value(dead))
     allb = [(x["V"], x["rate_hz"], k) for k in sorted(rates) for x in rates[k]]
     lo_b = min(allb, key=lambda t: _y(t[0]))
     hi_b = max(allb, key=lambda t: _y(t[0]))
     if LO < _y(lo_b[0]) and _y(hi_b[0]) < HI:
-        span = (f"over 50 Hz-1 kHz and 0-2 samples its boundary lies between {fmt_b(lo_b[0])} V_F "
-                f"({lo_b[1]:g} Hz, {_samples(lo_b[2])}) and {fmt_b(hi_b[0])} V_F ({hi_b[1]:g} Hz, {_samples(hi_b[2])})")
+        span = (f"over the {len(rates['0'])} grid rates 50 Hz-1 kHz and 0-2 samples its boundary lies between "
+                f"{fmt_b(lo_b[0])} V_F ({lo_b[1]:g} Hz, {_samples(lo_b[2])}) and {fmt_b(hi_b[0])} V_F "
+                f"({hi_b[1]:g} Hz, {_samples(hi_b[2])})")
         if cont is not None and lo_b[0] >= cont:
             span += ", never below the continuous law's"
         parts.append(span)
     key, sv = next(iter(e["servo"].items()))
-    xs = sorted((x["f_n_hz"], x["V"]) for x in sv["by_f_n"])
+    st = th["servo"][key]
     base = _margin(sv["none"])
     if base > 0:
-        f = keeps_from(xs, base)
         txt = (f"at {key} a servo (zeta {R.SERVO_ZETA:g}) keeps {100 * KEEP:.0f} % of the margin without one "
-               f"({fmt_b(sv['none'])} V_F) " + (f"at no f_n up to {xs[-1][0]:g} Hz" if f is None else f"from f_n = {f:g} Hz"))
-        sdead = [fx for fx, V in xs if V is not None and V <= LO]
-        if sdead:
-            txt += f"; with f_n from {min(sdead):g} to {max(sdead):g} Hz it is unstable already at 0.5 V_F"
+               f"({fmt_b(sv['none'])} V_F) " + _fn(st["keeps"], st["range_hz"]))
+        if st["dead"]:
+            txt += "; it is unstable already at 0.5 V_F " + _fn(st["dead"], st["range_hz"])
         parts.append(txt)
     real = [f"{fmt_b(x['V'])} V_F at {k}" for k, s in e["servo"].items() for x in s["by_f_n"]
             if x["f_n_hz"] == realistic_hz]
@@ -311,7 +322,8 @@ def reading(name: str, e: dict, cos: dict, law: dict, realistic_hz: float) -> st
         t = (f"co-simulated from the step's deviation at {n} points: " +
              ", ".join(x for x in (
                  f"both unstable at 0.5 V_F at {c['both_below_range']}" if c["both_below_range"] else "",
-                 f"the co-simulation finds the small-motion boundary (within the bisection's resolution) at {c['within']}"
+                 "the co-simulation finds the small-motion boundary (within the bisection's resolution) at "
+                 f"{c['within']}"
                  if c["within"] else "",
                  f"it is lower at {len(c['cosim_lower'])} (by up to {max(c['cosim_lower']):.3g} V_F"
                  + (", more where the small-motion loop is stable beyond 2.5 V_F)" if c.get("beyond_range") else ")")
@@ -322,8 +334,8 @@ def reading(name: str, e: dict, cos: dict, law: dict, realistic_hz: float) -> st
             t += f"; the highest co-simulated stable speed is {c['highest_cosim']:.4f} V_F"
         parts.append(t + "; " + _saturation(cos, law["bound"]))
     lead = ""
-    if ref > 0 and all(keeps_from(sorted((x["rate_hz"], x["V"]) for x in rates[k]), ref) == min(x["rate_hz"] for x in rates[k])
-                       for k in rates):
+    if ref > 0 and all(t["keeps"] and len(t["keeps"]) == 1 and t["keeps"][0][0] <= t["range_hz"][0]
+                       and t["keeps"][0][1] >= t["range_hz"][1] for t in th["rates"].values()):
         lead = "sampling and delay cost it less than 10 % of its margin anywhere on the grid: "
     elif dead:
         lead = "it needs a fast digital loop: "

@@ -9,11 +9,13 @@ from __future__ import annotations
 import os
 
 from wingflap.physics import actuator
+
 from ..paths import REPO
-from . import doc
 from . import digital_plots as P
 from . import digital_runs as R
 from . import digital_study as St
+from . import digital_thresholds as TH
+from . import doc
 from .signals import ENVELOPE_WINDOW_S, FLOOR, STABLE_RATE
 
 TABLE_RATES = St.TABLE_RATES
@@ -65,7 +67,8 @@ def _law_table(name: str, e: dict, cos: dict, agree: dict, delays) -> dict:
 
 def _agreement_text(pts, found, agree, eig) -> tuple:
     """(text, data) of the co-simulation against the eigenvalues for the linear laws."""
-    n = ok = runs_ok = inside = finite = 0
+    n = ok = runs_ok = inside = finite = runs = runs_ok_n = 0
+    below = above = ok_out = 0
     miss, width, diffs, coupled, where = 0.0, [], [], 0.0, ""
     for (law, s), f, a in zip(pts, found, agree):
         if a is None:
@@ -73,6 +76,17 @@ def _agreement_text(pts, found, agree, eig) -> tuple:
         n += 1
         ok += a["agrees"]
         runs_ok += a["runs_agree"]
+        runs += len(f["runs"])
+        runs_ok_n += len(f["runs"]) - len(a["disagreeing_speeds"])
+        if a["speed_miss"] is None:
+            # no finite bracket to hold the eigenvalue speed: the boundary outside the range (or no match)
+            Vc = eig[law]["points"][s.label()]["at_criterion"]
+            if f["stable_up_to"] is None and Vc is not None and Vc <= St.LO:
+                below += 1
+                ok_out += a["agrees"]
+            elif f["first_unstable"] is None and Vc is None:
+                above += 1
+                ok_out += a["agrees"]
         if a["max_sigma_minus_eigen_near_boundary"] is not None:
             diffs.append(a["max_sigma_minus_eigen_near_boundary"])
         m = a["speed_miss"]
@@ -83,21 +97,31 @@ def _agreement_text(pts, found, agree, eig) -> tuple:
             width.append(m["width"])
     for law in R.LAWS:
         for label, p in eig[law]["points"].items():
-            if "rho_1_coupled" in p and p["rho_1"] is not None and p["rho_1"] > St.LO and p["rho_1_coupled"] is not None:
+            if ("rho_1_coupled" in p and p["rho_1"] is not None and p["rho_1"] > St.LO
+                    and p["rho_1_coupled"] is not None):
                 d = abs(p["rho_1"] - p["rho_1_coupled"])
                 if d > coupled:
                     coupled, where = d, f"{law}, {label}: {p['rho_1']:.4f} exact, {p['rho_1_coupled']:.4f} coupled"
-    data = {"points": n, "agree": ok, "runs_agree": runs_ok, "finite_brackets": finite, "eigen_inside_bracket": inside,
+    data = {"points": n, "agree": ok, "runs_agree": runs_ok, "runs": runs, "runs_verdict_agree": runs_ok_n,
+            "outside_range_both_below": below, "outside_range_both_above": above, "outside_range_agree": ok_out,
+            "finite_agree": ok - ok_out, "finite_brackets": finite, "eigen_inside_bracket": inside,
             "max_miss_V_over_V_F": miss, "min_bracket_width": min(width) if width else None,
             "max_sigma_minus_eigen_near_boundary": max(diffs) if diffs else None, "near_1_s": St.NEAR,
             "max_servo_coupling_effect_V_over_V_F": coupled, "servo_coupling_worst": where,
             "tolerance_1_s": St.AGREE_TOL}
     text = (f"**Co-simulation against the eigenvalues** (velocity feedback and LQR are linear: the two must agree). "
-            f"**{ok} of {n}** co-simulated points agree (⚠ in the tables marks the others). Two checks, both on "
+            f"{n} co-simulated points holding {runs} runs: at **{finite} of them** both put the boundary inside "
+            f"{St.LO:g}-{St.HI:g} V_F, and **{ok - ok_out} of these {finite}** agree; at the other {n - finite} the "
+            f"agreement is only that both put the boundary outside the range ({below} unstable already at "
+            f"{St.LO:g} V_F, {above} stable to {St.HI:g} V_F"
+            + (f", {n - finite - below - above} where only one of them does" if n - finite - below - above else "")
+            + f"; {ok_out} of {n - finite} agree so). ⚠ in the tables "
+            "marks a point that disagrees. Two checks, both on "
             "the co-simulation's own criterion: (1) every run's verdict matches the rate log(rho)/T of its loop's "
             f"eigenvalues, a stable run having rate <= {STABLE_RATE} + {St.AGREE_TOL} 1/s and an unstable one rate "
             f">= {STABLE_RATE} - {St.AGREE_TOL} 1/s ({St.AGREE_TOL} 1/s: twice the envelope estimator's error on a "
-            f"clean damped sine): {runs_ok} of {n} points; (2) the eigenvalue speed where the rate is {STABLE_RATE} "
+            f"clean damped sine): {runs_ok_n} of {runs} runs, all runs of {runs_ok} of {n} points; (2) the eigenvalue "
+            f"speed where the rate is {STABLE_RATE} "
             "1/s lies within the co-simulated bracket widened by its own width (the bisection's resolution, here "
             f"{min(width) if width else 0:.2g} V_F and more): inside it at {inside} of the {finite} points with a "
             f"bracket in the range, at most {miss:.2g} V_F outside. Where the eigenvalue rate is within "
@@ -176,7 +200,11 @@ def _build(ctx) -> doc.Section:
         "designed by the CARE at each speed, as the FMU does; designed once at V_F below). MBB and FLC are not "
         "linear: their lines are the small-motion loop, the MBB inside its band u = -(u_max/delta) s (the LQR "
         "gain times u_max/delta), the FLC's slope about the origin k0 sc3 (sc1 alpha + sc2 alpha_dot) "
-        "(k0 = `control.flc_slope()`, the rule base's same-sign term left out)."))
+        "(k0 = `control.flc_slope()`, the rule base's same-sign term left out). **Thresholds** in the designer's "
+        "readings (the rate or servo f_n from which a law keeps 90 % of its margin, the rates at which it is "
+        "unstable already at 0.5 V_F) are bisected on the same loop, not read off a grid: each property sampled "
+        f"at {TH.N_QUICK if ctx.quick else TH.N_FULL} log-spaced rates (f_n) over the range, every change between "
+        f"neighbours bisected to {TH.XTOL_HZ:g} Hz; where the set is not one interval, the intervals are given."))
     s.add(doc.p(
         "**Co-simulation** (WingFlap, the controller FMU at its own step T, the Actuator FMU between them, "
         f"1 ms master step): the free response from the step pulse's deviation h_0 = -P_m/K_h (the comparison's "
