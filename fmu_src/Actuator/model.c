@@ -193,3 +193,27 @@ int model_event_update(model_t *m, const double *values, double *x, double t,
     info->next_time_defined = 0;
     return 0;
 }
+
+/* ------------------------------------------------ directional derivative */
+
+/* The Jacobian of the mode the last event update left (the mode is discrete
+ * state, constant between events): free, x' = (u_dot, wn^2 (u_c - u) -
+ * 2 zeta wn u_dot), linear; rate- or position-limited, x' constant (0).
+ * Outputs u, u_dot are the states.  Exact within the mode. */
+int model_directional_derivative(const model_t *m, const double *values, const double *x, double t,
+                                 const double *sx, const double *sw, double *ddx, double *dy, wf_env_t *env)
+{
+    const servo_t *s = &m->servo;
+    int mode;
+    (void)values; (void)t;
+    if (servo_mode_of(s, x[2], &mode) != 0) return wf_error(env, "invalid actuator mode %.17g in the state", x[2]);
+    if (mode == SERVO_FREE) {
+        ddx[0] = sx[1];
+        ddx[1] = s->wn2 * (sw[IN_u_c] - sx[0]) - 2.0 * s->alpha * sx[1];
+    } else {
+        ddx[0] = ddx[1] = 0.0;
+    }
+    dy[OUT_u] = sx[0];
+    dy[OUT_u_dot] = sx[1];
+    return 0;
+}

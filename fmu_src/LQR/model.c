@@ -21,7 +21,7 @@
 #include "design.h"
 #include "wf_core.h"
 
-#if VR_x_10 != VR_x_1 + 9 || CP_K_1 != 0 || CP_K_10 != 9
+#if VR_x_10 != VR_x_1 + 9 || IN_x_10 != IN_x_1 + 9 || CP_K_1 != 0 || CP_K_10 != 9
 #error "x[1..10] must be consecutive inputs and K[1..10] the calculated parameters in order"
 #endif
 
@@ -78,4 +78,25 @@ void model_event_indicators(const model_t *m, const double *v, const double *x, 
     s = ds_switching(m->K10, &v[VR_x_1]);
     z[0] = m->lim - s;
     z[1] = m->lim + s;
+}
+
+/* ------------------------------------------------ directional derivative */
+
+/* u = clip(-K x): du = -K dx inside the band |K x| <= u_max (and always when
+ * unbounded), 0 where the clip holds u at -+u_max (|K x| > u_max).  Exact
+ * wherever u is differentiable; on a kink (|K x| = u_max exactly) it is the
+ * band's one-sided derivative, the limit from inside (documented in
+ * docs/layer/directional_derivatives.md). */
+int model_directional_derivative(const model_t *m, const double *v, const double *x, double t,
+                                 const double *sx, const double *sw, double *ddx, double *dy, wf_env_t *env)
+{
+    double s = ds_switching(m->K10, &v[VR_x_1]);
+    char ss[40];
+    (void)x; (void)t; (void)sx; (void)ddx;
+    if (!isfinite(s)) {
+        wf_format_real(s, ss, sizeof ss);
+        return wf_error(env, "K x = %s is not finite (overflow: the inputs are too large)", ss);
+    }
+    dy[OUT_u] = fabs(s) > m->lim ? 0.0 : -ds_switching(m->K10, &sw[IN_x_1]);
+    return 0;
 }

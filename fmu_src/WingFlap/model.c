@@ -75,3 +75,26 @@ int model_derivatives(const model_t *m, const double *values, const double *x, d
     }
     return 0;
 }
+
+/* The Jacobian of (x', y) = (A x + B w, C x + D w) applied to the seed: A, B,
+ * C, D themselves (linear, time-invariant), exact.  Never called by doStep. */
+int model_directional_derivative(const model_t *m, const double *values, const double *x, double t,
+                                 const double *sx, const double *sw, double *ddx, double *dy, wf_env_t *env)
+{
+    (void)values; (void)x; (void)t; (void)env;
+    for (int i = 0; i < SEC_NX; i++) {
+        const double *Ai = &m->ss.A[i * SEC_NX], *Bi = &m->ss.B[i * PL_NINPUTS];
+        double s = 0.0;
+        for (int j = 0; j < SEC_NX; j++) s += Ai[j] * sx[j];
+        for (int j = 0; j < PL_NINPUTS; j++) s += Bi[j] * sw[j];
+        ddx[i] = s;
+    }
+    for (int i = 0; i < PL_NOUTPUTS; i++) {
+        const double *Ci = &m->ss.C[i * SEC_NX], *Di = &m->ss.D[i * PL_NINPUTS];
+        double s = 0.0;
+        for (int j = 0; j < SEC_NX; j++) s += Ci[j] * sx[j];
+        for (int j = 0; j < PL_NINPUTS; j++) s += Di[j] * sw[j];
+        dy[i] = s;
+    }
+    return 0;
+}

@@ -27,6 +27,7 @@
 
 #include "fmi2Functions.h"
 #include "wf_core.h"
+#include "wf_derivative.h"
 
 #define MSG_LEN 1024
 
@@ -764,15 +765,39 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte s
     return fmi2OK;
 }
 
-/* ------------------------------------------------- not provided by CS FMU */
+/* ------------------------------------------------- partial derivatives */
+
+/* FMI 2.0 section 2.1.9: unknowns = outputs and state derivatives, knowns =
+ * inputs and continuous states (after initialisation; in Initialization
+ * Mode the inputs only), in both interfaces: the ModelStructure lists the
+ * Derivatives in co-simulation too (one binary).  wf_derivative.c checks. */
+static fmi2Status me_prepare(instance_t *inst, const char *fname);
 
 FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
                                                     size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                                     size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[])
 {
-    BEGIN("fmi2GetDirectionalDerivative", ALL_STATES);
+    const char *fn = "fmi2GetDirectionalDerivative";
+    BEGIN("fmi2GetDirectionalDerivative", GETTABLE);
+#if WF_DIRECTIONAL_DERIVATIVES
+    {
+        char msg[MSG_LEN];
+        wf_env_t env;
+        if ((nUnknown && (!vUnknown_ref || !dvUnknown)) || (nKnown && (!vKnown_ref || !dvKnown)))
+            return fail(inst, "%s: %s is NULL", fn, nUnknown && !vUnknown_ref ? "vUnknown_ref" :
+                        nUnknown && !dvUnknown ? "dvUnknown" : !vKnown_ref ? "vKnown_ref" : "dvKnown");
+        if (me_prepare(inst, fn) != fmi2OK) return fmi2Error;
+        env = env_of(inst, fn, msg);
+        if (wf_directional_derivative(&inst->core, &inst->model, inst->core.state == ST_INIT, vUnknown_ref,
+                                      nUnknown, vKnown_ref, nKnown, dvKnown, 0, 0, dvUnknown, &env) != 0)
+            return fail(inst, "%s: %s", fn, msg);
+        return fmi2OK;
+    }
+#else
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    return fail(inst, "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative=false)");
+    return fail(inst, "%s: %s does not provide directional derivatives (providesDirectionalDerivative=false)",
+                fn, WF_MODEL_IDENTIFIER);
+#endif
 }
 
 /* ---------------------------------------------------------- co-simulation */

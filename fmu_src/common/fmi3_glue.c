@@ -34,6 +34,7 @@
 
 #include "fmi3Functions.h"
 #include "wf_core.h"
+#include "wf_derivative.h"
 
 #define MSG_LEN 1024
 
@@ -930,15 +931,55 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
 
 /* ------------------------------------------------- partial derivatives */
 
+static int me_ready(instance_t *inst, const char *fname);
+
+/* FMI 3.0 section 2.2.11: unknowns = outputs and continuous-state
+ * derivatives, knowns = inputs and continuous states (after initialisation;
+ * in Initialization Mode the inputs only), in both interfaces, as FMI 2.0.
+ * Every variable is a scalar: nSeed = nKnowns, nSensitivity = nUnknowns. */
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
                                         size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
                                         const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
                                         size_t nSensitivity)
 {
-    BEGIN("fmi3GetDirectionalDerivative", ALL_STATES);
+    const char *fn = "fmi3GetDirectionalDerivative";
+    BEGIN("fmi3GetDirectionalDerivative", GETTABLE);
+#if WF_DIRECTIONAL_DERIVATIVES
+    {
+        char msg[MSG_LEN], buf[80];
+        wf_env_t env;
+        if (nSeed != nKnowns || nSensitivity != nUnknowns)
+            return fail(inst, "%s: nSeed = %u and nSensitivity = %u must equal nKnowns = %u and nUnknowns = %u "
+                        "(every variable is a scalar)", fn, (unsigned)nSeed, (unsigned)nSensitivity,
+                        (unsigned)nKnowns, (unsigned)nUnknowns);
+        if ((nUnknowns && (!unknowns || !sensitivity)) || (nKnowns && (!knowns || !seed)))
+            return fail(inst, "%s: %s is NULL", fn, nUnknowns && !unknowns ? "unknowns" :
+                        nUnknowns && !sensitivity ? "sensitivity" : !knowns ? "knowns" : "seed");
+        /* FMI 3.0's own variables: the input derivatives der(u) are inputs the
+         * equations do not depend on (a zero column, passed on as such); time
+         * and the event indicators are neither knowns nor unknowns */
+        for (size_t i = 0; i < nUnknowns + nKnowns; i++) {
+            fmi3ValueReference vr = i < nUnknowns ? unknowns[i] : knowns[i - nUnknowns];
+            int input_der = vr >= VR_INPUT_DER0 && vr < VR_Z0;
+            if (vr >= (fmi3ValueReference)WF_NVARS && vr < (fmi3ValueReference)N_VR_FMI3 &&
+                !(input_der && i >= nUnknowns))
+                return fail(inst, "%s: %s (value reference %u) is %s", fn, vr_name(vr, buf, sizeof buf),
+                            (unsigned)vr, input_der ? "an input (the input derivative), not an unknown"
+                                                    : "neither a known nor an unknown");
+        }
+        if (me_ready(inst, fn) != 0) return fmi3Error;
+        env = env_of(inst, fn, msg);
+        if (wf_directional_derivative(&inst->core, &inst->model, inst->core.state == ST_INIT, unknowns,
+                                      nUnknowns, knowns, nKnowns, seed, VR_INPUT_DER0, VR_Z0, sensitivity, &env) != 0)
+            return fail(inst, "%s: %s", fn, msg);
+        return fmi3OK;
+    }
+#else
     (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
     (void)sensitivity; (void)nSensitivity;
-    return fail(inst, "fmi3GetDirectionalDerivative: not provided (providesDirectionalDerivatives = false)");
+    return fail(inst, "%s: %s does not provide directional derivatives (providesDirectionalDerivatives = false)",
+                fn, WF_MODEL_IDENTIFIER);
+#endif
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],

@@ -83,6 +83,26 @@ void model_event_indicators(const model_t *m, const double *values, const double
 int model_event_update(model_t *m, const double *values, double *x, double t,
                        wf_event_info_t *info, wf_env_t *env);
 
+/* ------------------------------------------ directional derivatives (both FMI versions)
+ * A model whose declaration says [model] directional_derivatives = true
+ * (variables.h: WF_DIRECTIONAL_DERIVATIVES 1; the modelDescription then says
+ * providesDirectionalDerivative = true) implements this hook; for any other
+ * model the glue never calls it and fmi2/fmi3GetDirectionalDerivative refuse.
+ * The model's equations at the current point are x' = f(t, x, w) (Model
+ * Exchange states x[0 .. MODEL_NCS)) and y = g(t, x, w); with a seed sx on the
+ * continuous states (MODEL_NCS entries; zero in Initialization Mode) and sw on
+ * the inputs (WF_NINPUTS entries, by input position), write
+ *   ddx = df/dx sx + df/dw sw   (MODEL_NCS entries)
+ *   dy  = dg/dx sx + dg/dw sw   (WF_NOUTPUTS entries, by output position),
+ * in SI units per unit of seed.  Provide it only where it is exact (the
+ * Jacobian itself, not a difference quotient) and cheap: the glue checks the
+ * value references, the seeds and that the result is finite (wf_derivative.c). */
+#ifndef WF_DIRECTIONAL_DERIVATIVES
+#define WF_DIRECTIONAL_DERIVATIVES 0   /* a variables.h from before the key */
+#endif
+int model_directional_derivative(const model_t *m, const double *values, const double *x, double t,
+                                 const double *sx, const double *sw, double *ddx, double *dy, wf_env_t *env);
+
 WF_HIDDEN_END
 
 #endif

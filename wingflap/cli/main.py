@@ -20,7 +20,7 @@ COMMANDS = {
     "build": ("wingflap.cli.build", "build every FMU into dist/"),
     "run": ("wingflap.cli.run", "run a scenario file"),
     "flutter": ("wingflap.cli.flutter", "flutter speeds of every mode (eigenvalue and p-k)"),
-    "linearize": ("wingflap.cli.linearize", "the closed loop's linear model and its eigenvalues"),
+    "linearize": ("wingflap.cli.linearize", "A, B, C, D of an FMU at its operating point"),
     "check": ("wingflap.cli.check", "FMU compliance checks"),
     "export-ssp": ("wingflap.cli.ssp", "export a scenario as an SSP 1.0 archive"),
     "report": ("wingflap.cli.report", "reproduce the paper's figures in one page"),
