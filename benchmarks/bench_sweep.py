@@ -1,22 +1,23 @@
-"""A sweep of 64 speeds three ways: serial, local processes, a Dask LocalCluster.
+"""A sweep of --runs short runs (default 2,000 speeds, 0.5 s at 1 ms) three ways: serial,
+local processes, a Dask LocalCluster; each as a fraction of this machine's own ceiling.
 
-The sweep: the closed loop plant + LQR + blast (as benchmarks/bench_peers.py)
-at 64 speeds from 0.8 to 1.1 V_F, each run --stop s (default 10 s, the system of bench_peers) at 1 ms,
-through wingflap.cosim.sweep.run_variants (the code `wingflap run` uses), nothing
-written to disk. Printed: wall time of each way, speedup over serial and the
-parallel efficiency speedup / workers (target: >= 90 % of linear for Dask on
-this machine's cores), runs per second per core, and a check that the three ways
-give identical numbers.  Then the memory of one long-lived process: RSS while it
-makes --rss-runs runs (default 2,000) of --rss-stop s each (default 0.05 s), one
-after another (what a Dask worker does), printed every 10 % of them.
+The sweep: the closed loop plant + LQR + blast (as benchmarks/bench_peers.py) at --runs
+speeds from 0.8 to 1.1 V_F, through wingflap.cosim.sweep.run_variants (the code `wingflap
+run` uses) with keep=False and an on_result that keeps only a digest of each run (what the
+Parquet store does: the client holds no histories), nothing written to disk.  Runs go in
+batches (wingflap.cosim.batches: at most MAX_BATCH runs each).
 
-The process pool and the Dask workers are spawned fresh by the timed call
-(their start-up, imports and FMU unpacking are part of the cost, as for a
-user); the LocalCluster's own start is timed separately. Other load on the
-machine shows in the 1-minute load average printed beside the numbers.
+The ceiling: --workers warm processes (imports and FMUs loaded) each running the same runs
+at once, no dispatch: (one alone) / (slowest of the parallel copies) is the share of linear
+speedup this machine gives now (a shared or throttled VM gives less than its core count).
+Printed per way: wall time, speedup over serial, efficiency = speedup / workers, that as a
+fraction of the ceiling (targets: local processes and Dask each >= 90 %), runs per second
+per core, and the client's RSS at every 10 % of the runs (flat: bounded memory).  The
+process pool is spawned by the timed call (its start-up is part of the cost, as for a
+user); the Dask cluster is started once, its first sweep (cold workers) and a second one
+(steady state) both shown.  Other load on the machine shows in the load average printed.
 
-Usage: python benchmarks/bench_sweep.py [--runs 64] [--stop 10] [--workers N]
-                                      [--rss-runs 2000] [--rss-stop 0.05]
+Usage: python benchmarks/bench_sweep.py [--runs 2000] [--stop 0.5] [--workers N]
 """
 from __future__ import annotations
 
@@ -34,7 +35,6 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 
 from bench_peers import cpu_model  # noqa: E402
-from wingflap.fmus import build  # noqa: E402
 from wingflap.cosim import scenario, sweep
 
 
@@ -74,15 +74,31 @@ def timed(fn):
     return time.perf_counter() - t0, out
 
 
+def digest_runs(variants, **kw):
+    """Run the variants through run_variants keeping only a digest per run; the client's
+    RSS (MiB) at every 10 % of the arrivals. -> (wall s, {index: digest}, [(done, MiB)], elapsed)"""
+    import hashlib
+    digests, rss, inside = {}, [(0, rss_mib())], []
+    step = max(1, len(variants) // 10)
+
+    def arrived(i, res):
+        digests[i] = hashlib.sha256(res.data.tobytes()).hexdigest()
+        inside.append(res.elapsed_s)
+        if len(digests) % step == 0:
+            rss.append((len(digests), rss_mib()))
+    t0 = time.perf_counter()
+    sweep.run_variants(variants, on_result=arrived, keep=False, **kw)
+    return time.perf_counter() - t0, digests, rss, inside
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=64)
-    ap.add_argument("--stop", type=float, default=10.0, help="s per run (1 ms steps; 10 s: the issue's closed loop)")
+    ap.add_argument("--runs", type=int, default=2000)
+    ap.add_argument("--stop", type=float, default=0.5, help="s per run (1 ms steps)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--rss-runs", type=int, default=2000, help="runs of the memory test (0: skip it)")
-    ap.add_argument("--rss-stop", type=float, default=0.05, help="s per run of the memory test")
     args = ap.parse_args(argv)
-    from distributed import LocalCluster
+    from distributed import Client, LocalCluster
+    from wingflap.cosim.batches import MAX_BATCH
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -90,68 +106,67 @@ def main(argv=None) -> int:
         from wingflap.fmus import native as build_native
         build_native.ensure_built(dist, models=["WingFlap", "LQR", "Disturbance"])
         path = tmp / "sweep.toml"
-        path.write_text(sweep_toml(args.stop, args.runs))
+        path.write_text(sweep_toml(args.stop, args.runs).replace("[sweep]", "[sweep]\nmax_runs = 1000000"))
         t_load, sc = timed(lambda: scenario.load(path, dist=dist))
         variants = sc.variants()
-        # the FMUs and the V_F computation are ready; time only the runs
-        rows = []
         load0 = os.getloadavg()[0]
-        t_serial, serial = timed(lambda: sweep.run_variants(variants, workers=1, desc="serial"))
-        rows.append(("serial (1 process)", 1, t_serial, os.getloadavg()[0], serial))
-        t_proc, procs = timed(lambda: sweep.run_variants(variants, workers=args.workers, desc="processes"))
-        rows.append((f"local processes ({args.workers})", args.workers, t_proc, os.getloadavg()[0], procs))
+        per = max(1, min(len(variants), 400) // args.workers)
+        ceilings = [machine_ceiling(variants[:per], args.workers)]    # before and after the ways:
+        ways = {}                                                   # other load drifts meanwhile
+        ways["serial (1 process)"] = (1, *digest_runs(variants, workers=1, desc="serial"), os.getloadavg()[0])
+        ways[f"local processes ({args.workers})"] = (args.workers, *digest_runs(
+            variants, workers=args.workers, desc="processes"), os.getloadavg()[0])
         t_start, cluster = timed(lambda: LocalCluster(n_workers=args.workers, threads_per_worker=1,
                                                       processes=True, host="127.0.0.1",
                                                       dashboard_address=None))
-        from distributed import Client
         client = Client(cluster)
         try:
-            # the first sweep on fresh workers pays their imports, FMU upload and loads; a
-            # cluster and its client live on: the second sweep is the steady state
-            t_cold, _ = timed(lambda: sweep.run_variants(variants, scheduler=client, desc="dask, cold"))
-            t_dask, dasked = timed(lambda: sweep.run_variants(variants, scheduler=client, desc="dask"))
+            ways["dask, first sweep on new workers"] = (args.workers, *digest_runs(
+                variants, scheduler=client, desc="dask, cold"), os.getloadavg()[0])
+            ways[f"dask LocalCluster ({args.workers} workers)"] = (args.workers, *digest_runs(
+                variants, scheduler=client, desc="dask"), os.getloadavg()[0])
         finally:
             client.close()
             cluster.close()
-        rows.append((f"dask, first sweep on new workers", args.workers, t_cold, os.getloadavg()[0], dasked))
-        rows.append((f"dask LocalCluster ({args.workers} workers)", args.workers, t_dask, os.getloadavg()[0],
-                     dasked))
-        ceiling = machine_ceiling(variants[:max(1, args.runs // args.workers)], args.workers)
-        rss = rss_over_runs(tmp, args.rss_runs, args.rss_stop, dist) if args.rss_runs else []
+        ceilings.append(machine_ceiling(variants[:per], args.workers))
+        ceiling = tuple(float(np.mean([c[k] for c in ceilings])) for k in range(3))
 
-    identical = all(np.array_equal(a.data, b.data) and np.array_equal(a.data, c.data)
-                    for a, b, c in zip(serial, procs, dasked))
-    steps = round(args.stop / 1e-3)
+    serial = ways["serial (1 process)"]
+    identical = all(w[2] == serial[2] for w in ways.values())
+    t_serial = serial[1]
     print(f"Sweep of {args.runs} speeds (0.8 .. 1.1 V_F), plant + LQR + blast, {args.stop:g} s at 1 ms "
-          f"({steps} steps per run)")
+          f"({round(args.stop / 1e-3)} steps per run), batches of at most {MAX_BATCH} runs")
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"load average before: {load0:.2f}")
     print(f"scenario load (V_F, {args.runs} variants resolved): {t_load:.2f} s; "
-          f"LocalCluster start: {t_start:.2f} s (not in the dask time)\n")
-    print(f"{'way':<32} {'wall s':>8} {'s/run':>7} {'speedup':>8} {'efficiency':>11} {'runs/s/core':>12} "
-          f"{'run s':>7} {'busy':>6} {'load avg':>9}")
-    for name, workers, t, la, res in rows:
+          f"LocalCluster start: {t_start:.2f} s (not in the dask times)")
+    print(f"machine ceiling: {args.workers} warm processes each running the same {per} runs at once take "
+          f"{ceiling[2]:.2f} s, one alone {ceiling[1]:.2f} s: {ceiling[0]:.0%} of linear (the mean of before "
+          f"the ways, {ceilings[0][0]:.0%}, and after them, {ceilings[1][0]:.0%})\n")
+    print(f"{'way':<34} {'wall s':>8} {'speedup':>8} {'efficiency':>11} {'of ceiling':>11} {'runs/s/core':>12} "
+          f"{'run s':>7} {'load avg':>9}")
+    frac = {}
+    ceiling_rate = args.workers * per / ceiling[2]      # runs/s of warm processes, no dispatch
+    for name, (workers, t, _d, _rss, inside, la) in ways.items():
         speedup = t_serial / t
-        inside = [r.elapsed_s for r in res]
-        print(f"{name:<32} {t:8.2f} {t / args.runs:7.3f} {speedup:8.2f} {speedup / workers:10.0%} "
-              f"{args.runs / t / workers:12.2f} {np.mean(inside):7.3f} {sum(inside) / (workers * t):6.0%} {la:9.2f}")
-    print("run s: mean time of one run measured inside its process (grows when cores are contended);"
-          "\nbusy: sum of those / (workers x wall) (the rest is start-up and dispatch)")
-    print(f"\nserial, processes and dask results identical: {identical}")
-    eff = [t_serial / t / w for _, w, t, _, _ in rows[1:]]
-    print(f"machine ceiling: {args.workers} warm processes each running the same "
-          f"{max(1, args.runs // args.workers)} runs at once take {ceiling[2]:.2f} s, one alone {ceiling[1]:.2f} s: "
-          f"{ceiling[0]:.0%} of linear is all this machine gives now")
-    print(f"target: Dask >= 90 % of linear speedup: {'met' if eff[2] >= 0.9 else 'MISSED'} "
-          f"(dask {eff[2]:.0%}, its first sweep on new workers {eff[1]:.0%}; processes {eff[0]:.0%}; "
-          f"dask / machine ceiling {eff[2] / ceiling[0]:.0%})")
-    if rss:
-        print(f"\nmemory of one process over {args.rss_runs} runs of {args.rss_stop:g} s "
-              "(RSS, MiB, after the run count shown):")
-        print("  " + "  ".join(f"{n}: {m:.1f}" for n, m in rss))
-        grow = (rss[-1][1] - rss[1][1]) * 1024 / max(1, rss[-1][0] - rss[1][0])
-        print(f"  growth after the first 10 %: {grow:.2f} kB per run")
-    return 0 if identical else 1
+        frac[name] = (args.runs / t) / (ceiling_rate if workers > 1 else per / ceiling[1])
+        print(f"{name:<34} {t:8.2f} {speedup:8.2f} {speedup / workers:10.0%} {frac[name]:10.0%} "
+              f"{args.runs / t / workers:12.1f} {np.mean(inside):7.4f} {la:9.2f}")
+    print("of ceiling: runs/s over those of the warm processes running at once with no dispatch "
+          "(serial: over one warm process alone)\nrun s: mean time of one run measured inside its process "
+          "(grows when cores are contended)")
+    print(f"\nserial, processes and dask results identical (sha256 of every run's data): {identical}")
+    print("client RSS (MiB) at every 10 % of the runs:")
+    for name, (_w, _t, _d, rss, _i, _la) in ways.items():
+        print(f"  {name:<34} " + " ".join(f"{m:.0f}" for _, m in rss))
+    p_key = f"local processes ({args.workers})"
+    d_key = f"dask LocalCluster ({args.workers} workers)"
+    ok = frac[p_key] >= 0.9 and frac[d_key] >= 0.9
+    print(f"targets (>= 90 % of the machine's ceiling): processes {frac[p_key]:.0%} "
+          f"{'met' if frac[p_key] >= 0.9 else 'MISSED'}, dask {frac[d_key]:.0%} "
+          f"{'met' if frac[d_key] >= 0.9 else 'MISSED'} (dask's first sweep on new workers "
+          f"{frac['dask, first sweep on new workers']:.0%})")
+    return 0 if identical and ok else 1
 
 
 def rss_mib() -> float:
@@ -161,20 +176,6 @@ def rss_mib() -> float:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) / 1024
     return float("nan")
-
-
-def rss_over_runs(tmp: Path, runs: int, stop: float, dist: Path) -> list:
-    """[(runs done, RSS MiB)] while this process makes ``runs`` runs one after another."""
-    from wingflap.cosim import master
-    path = tmp / "rss.toml"
-    path.write_text(sweep_toml(stop, 2).replace('from = "0.8 V_F"\nto = "1.1 V_F"\nnum = 2', 'values = ["1.0 V_F"]'))
-    variant = scenario.load(path, dist=dist).variants()[0]
-    out = [(0, rss_mib())]
-    for k in range(1, runs + 1):
-        master.run(variant)
-        if k % max(1, runs // 10) == 0:
-            out.append((k, rss_mib()))
-    return out
 
 
 if __name__ == "__main__":

@@ -119,14 +119,15 @@ def test_summary_and_terminal_show_display_units(tmp_path, dist, capsys):
     printed = capsys.readouterr().out
     assert "peak |plant.alpha| = " in printed and " deg" in printed and " N.m/m" in printed
     header = (out / "summary.csv").read_text().splitlines()[0]
-    assert '"plant.alpha:peak [deg]"' in header and '"V [m/s]"' in header
+    # columns named as the plots label them, the unit in brackets (issue 19)
+    assert '"peak |plant.alpha| [deg]"' in header and '"V [m/s]"' in header
     csv_header = (out / "00_V_0.8_V_F.csv").read_text().splitlines()[0]
     assert csv_header.startswith('"time [s]","plant.h [m]","plant.alpha [rad]"')
     # the summary's deg are the SI peak converted, not a second computation
     doc = json.loads((out / "summary.json").read_text())
     row, run = doc["rows"][0], doc["runs"][0]
     import math
-    assert row["plant.alpha:peak [deg]"] == pytest.approx(
+    assert row["peak |plant.alpha| [deg]"] == pytest.approx(
         math.degrees(run["metrics"]["variables"]["plant.alpha"]["peak"]), rel=1e-15)
 
 
@@ -157,15 +158,28 @@ def test_workers_are_born_ignoring_ctrl_c():
     """A worker still importing when Ctrl-C reaches the process group must not print a
     traceback (CI caught one): the SIGINT disposition is SIG_IGN from the spawn on."""
     from multiprocessing import get_context
+
     from wingflap.cosim import sweep
-    with sweep._children_ignore_sigint():
-        pool = get_context("spawn").Pool(1)
+    # pytest started in the background (`make test &`, nohup) inherits SIGINT
+    # ignored: give this process the terminal's disposition for the test
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        assert pool.apply(signal.getsignal, (signal.SIGINT,)) == signal.SIG_IGN
+        with sweep._children_ignore_sigint():
+            pool = get_context("spawn").Pool(1)
+        try:
+            assert pool.apply(signal.getsignal, (signal.SIGINT,)) == signal.SIG_IGN
+        finally:
+            pool.terminate()
+            pool.join()
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler      # restored here
     finally:
-        pool.terminate()
-        pool.join()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler      # restored here
+        signal.signal(signal.SIGINT, before)
+
+
+def _default_sigint():
+    """preexec_fn of a child that must see Ctrl-C as a terminal's job does,
+    however pytest was started (SIGINT ignored on entry under `&` or nohup)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
@@ -177,7 +191,8 @@ def test_interrupt_keeps_the_old_results_and_the_finished_runs(tmp_path, dist, s
     child = subprocess.Popen([sys.executable, "-m", "wingflap.cli.main", "run", str(text), "--out", str(out),
                               "--dist", str(dist), "--workers", "2", "--no-plot"],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                             start_new_session=True)     # its own process group, like a terminal's job
+                             start_new_session=True,     # its own process group, like a terminal's job
+                             preexec_fn=_default_sigint)
     staging = None
     deadline = time.time() + 240
     while time.time() < deadline and child.poll() is None:

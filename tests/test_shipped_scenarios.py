@@ -19,14 +19,22 @@ FILES = sorted(SCENARIOS.glob("*.toml"))
 def test_one_scenario_per_figure():
     figs = sorted(int(p.name[3:5]) for p in FILES if p.name.startswith("fig"))
     assert figs == list(range(2, 14))
+    assert {"study_gust_clearance.toml", "study_digital_map.toml"} <= {p.name for p in FILES}
 
 
 @pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
 def test_shipped_scenario_runs(path, dist, tmp_path):
     out = tmp_path / "out"
-    rc = run_cli.main([str(path), "--stop", "0.02", "--out", str(out), "--dist", str(dist), "--workers", "1"])
+    # a study's swept sample periods (up to 25 ms) must divide the run: 0.1 s
+    stop, workers = ("0.1", "2") if path.name.startswith("study_") else ("0.02", "1")
+    rc = run_cli.main([str(path), "--stop", stop, "--out", str(out), "--dist", str(dist), "--workers", workers])
     assert rc == 0
-    sc = S.load(path, dist=dist, stop=0.02)
+    sc = S.load(path, dist=dist, stop=float(stop))
+    if sweep.uses_store(sc):       # a study: the Parquet store, one summary row per run, and its map
+        import wingflap
+        rows, _ = wingflap.load_results(out, histories=None)
+        assert len(rows) == len(sc.variants()) and (out / f"{sc.name}_map.png").exists()
+        return
     summary = json.loads((out / "summary.json").read_text())
     assert len(summary["runs"]) == len(sc.variants())
     for run in summary["runs"]:

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from wingflap.cosim import scenario as S
+from wingflap.cosim import batches as batches_mod
 from wingflap.cosim import sweep
 
 TEXT = """
@@ -100,7 +101,7 @@ def test_processes_give_identical_results(sc, serial, tmp_path):
     _same(serial, sweep.run_all(sc, out, workers=2))
     rows = list(csv.DictReader(open(out / "summary.csv")))
     assert len(rows) == 6 and rows[0]["label"] == "open, V = 0.8 V_F"
-    assert float(rows[0]["plant.h:peak [m]"]) == pytest.approx(serial.results[0].metrics["variables"]["plant.h"]["peak"])
+    assert float(rows[0]["peak |plant.h| [m]"]) == pytest.approx(serial.results[0].metrics["variables"]["plant.h"]["peak"])
     assert (out / "sweep_test.png").exists() and (out / "sweep_test_sweep.png").exists()
     assert len(list(out.glob("0*_*.csv"))) == 6
 
@@ -117,7 +118,8 @@ def test_batches_cover_every_run_once_in_order():
     for workers in (1, 2, 3, 8):
         b = sweep.batches(jobs, workers)
         assert [j for batch in b for j in batch] == jobs
-        assert len(b) == min(64, workers * sweep.BATCHES_PER_WORKER)
+        assert len(b) == max(min(64, workers * sweep.BATCHES_PER_WORKER), -(-64 // batches_mod.MAX_BATCH))
+        assert max(len(x) for x in b) <= batches_mod.MAX_BATCH
 
 
 def _wait_for(path, seconds=60):

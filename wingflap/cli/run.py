@@ -65,6 +65,8 @@ def main(argv=None) -> int:
                          "master.step=0.002")
     ap.add_argument("--stop", type=float, default=None, help="stop time (s), overrides the file")
     ap.add_argument("--no-plot", action="store_true", help="write no PNG files")
+    ap.add_argument("--resume", action="store_true", help="continue an interrupted sweep's Parquet store "
+                    "(<out>.incomplete/): runs already stored are not run again")
     ap.add_argument("--workers", type=int, default=None, help="processes (default: all cores; 1 = serial)")
     ap.add_argument("--dist", type=Path, default=None, help="folder of built FMUs (default: dist/)")
     ap.add_argument("--loop", choices=("auto", "native", "python"), default=None,
@@ -78,7 +80,8 @@ def main(argv=None) -> int:
         sc = scenario.load(args.scenario, dist=args.dist, overrides=parse_set(args.set), stop=args.stop)
         out = args.out or Path("results") / sc.name
         t0 = time.perf_counter()
-        summary = sweep.run_all(sc, out, workers=args.workers, scheduler=args.scheduler, plot=not args.no_plot)
+        summary = sweep.run_all(sc, out, workers=args.workers, scheduler=args.scheduler, plot=not args.no_plot,
+                                resume=args.resume)
     except (UsageError, scenario.ScenarioError, ResultsError) as e:
         print(f"wingflap run: {e}", file=sys.stderr)
         return EXIT_USAGE
@@ -96,7 +99,7 @@ def main(argv=None) -> int:
         return 128 + int(signal.SIGTERM)
     finally:
         signal.signal(signal.SIGTERM, previous)
-    print(f"{sc.name}: {len(summary.results)} run(s) in {time.perf_counter() - t0:.1f} s -> {out}")
-    for line in outputs.terminal_lines(sc, summary.results):
+    print(f"{sc.name}: {summary.n_runs} run(s) in {time.perf_counter() - t0:.1f} s -> {out}")
+    for line in outputs.terminal_lines(sc, summary.results, summary.n_runs):
         print(line)
     return 0

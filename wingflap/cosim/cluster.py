@@ -13,19 +13,14 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
-from distributed import Client, WorkerPlugin, as_completed, get_worker
+try:
+    from distributed import Client, WorkerPlugin, as_completed, get_worker
+except ImportError:     # one line naming the extra to install (wingflap.extras)
+    from wingflap.extras import MissingExtra
+    raise MissingExtra("cluster", "distributed", "a sweep on a Dask scheduler") from None
 
 from wingflap.cosim.scenario import Scenario
-from wingflap.cosim.sweep import _run_batch, batches
-
-
-def fmu_hash(path) -> str:
-    """sha256 of an FMU file (its identity on the workers)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+from wingflap.cosim.batches import batches, fmu_hash, run_batch
 
 
 class FMUDepot(WorkerPlugin):
@@ -51,15 +46,26 @@ class FMUDepot(WorkerPlugin):
                 os.replace(tmp, p)
 
 
+def _light(variant: Scenario) -> Scenario:
+    """The variant without its FMUs' parsed modelDescriptions (ModelInfo: most of a
+    pickled variant, and most of the cost of sending it); the worker reads them again,
+    once per FMU (fmi.info.model_info caches them)."""
+    return replace(variant, fmus={k: replace(i, model=None) for k, i in variant.fmus.items()})
+
+
 def _on_worker(variant: Scenario, hashes: dict) -> Scenario:
-    """The variant with every FMU path replaced by this worker's copy."""
+    """The variant with every FMU path replaced by this worker's copy (and its ModelInfo)."""
+    from wingflap.fmi.info import model_info
     folder = Path(get_worker().local_directory) / "wingflap-fmus"
-    fmus = {k: replace(i, path=folder / f"{hashes[str(i.path)]}.fmu") for k, i in variant.fmus.items()}
+    fmus = {}
+    for k, i in variant.fmus.items():
+        local = folder / f"{hashes[str(i.path)]}.fmu"
+        fmus[k] = replace(i, path=local, model=i.model if i.model is not None else model_info(local))
     return replace(variant, fmus=fmus)
 
 
 def _run_batch_remote(batch, hashes):
-    return _run_batch([(i, _on_worker(v, hashes)) for i, v in batch])
+    return run_batch([(i, _on_worker(v, hashes)) for i, v in batch])
 
 
 def run_on_cluster(jobs, scheduler, on_result):
@@ -80,7 +86,8 @@ def run_on_cluster(jobs, scheduler, on_result):
             registered.add(name)
             client._wingflap_depots = registered
         n = max(1, len(client.scheduler_info(n_workers=-1)["workers"]))
-        futures = client.map(_run_batch_remote, batches(jobs, n), hashes=hashes, pure=False)
+        light = [[(i, _light(v)) for i, v in b] for b in batches(jobs, n)]
+        futures = client.map(_run_batch_remote, light, hashes=hashes, pure=False)
         try:
             for f in as_completed(futures):
                 for i, res in f.result():

@@ -128,24 +128,99 @@ class CaseSpec(_Table):
         return v
 
 
-class SweepSpec(_Table):
-    """[sweep]: one parameter over a list of values."""
-    parameter: str = Field(description='the swept parameter: a shared name or "inst.var"')
-    values: list[Value] | None = Field(None, description="the values (or from, to, num)")
-    start: Value | None = Field(None, alias="from", description="first value of an evenly spaced sweep")
-    to: Value | None = Field(None, description="last value of an evenly spaced sweep")
-    num: int | None = Field(None, description="number of evenly spaced values (>= 2)")
-    label: str | None = Field(None, description="its name in labels (default: the parameter)")
+DESIGNS = ("grid", "random", "lhs", "sobol")
+MAX_RUNS = 100_000          # default sweep.max_runs: a typo in num should not start a week of runs
+
+
+class SweptSpec(_Table):
+    """[sweep.parameters] NAME = {...}: one swept parameter."""
+    values: list[Value] | None = Field(None, description="its values (grid only)")
+    start: Value | None = Field(None, alias="from", description="lower end of its range")
+    to: Value | None = Field(None, description="upper end of its range (>= from)")
+    num: int | None = Field(None, description="evenly spaced values from..to (grid, >= 2)")
+    label: str | None = Field(None, description="its name in labels and columns (default: the parameter)")
 
     @model_validator(mode="after")
     def _values_or_range(self):
         if self.values is not None:
             if not self.values:
                 raise ValueError("values: expected a non-empty list")
-        elif None in (self.start, self.to, self.num):
-            raise ValueError("give values = [...] or from, to and num")
-        elif self.num < 2:
+            if self.start is not None or self.to is not None or self.num is not None:
+                raise ValueError("values: give values = [...] or from and to, not both")
+        elif self.start is None or self.to is None:
+            raise ValueError("give values = [...] or from and to (and num for a grid)")
+        elif self.num is not None and self.num < 2:
             raise ValueError(f"num: must be an integer >= 2, got {self.num!r}")
+        nums = [x for x in (self.start, self.to) if isinstance(x, (int, float)) and not isinstance(x, bool)]
+        if len(nums) == 2 and nums[1] < nums[0]:
+            raise ValueError(f"to: {self.to!r} is below from = {self.start!r} (a range goes from low to high)")
+        return self
+
+
+class SweepSpec(_Table):
+    """[sweep]: one parameter over values, several (grid or a sampling design), or a table of points."""
+    parameter: str | None = Field(None, description='one swept parameter: a shared name or "inst.var" '
+                                                    "(or [sweep.parameters] for several)")
+    values: list[Value] | None = Field(None, description="its values (or from, to, num)")
+    start: Value | None = Field(None, alias="from", description="first value of an evenly spaced sweep")
+    to: Value | None = Field(None, description="last value of an evenly spaced sweep")
+    num: int | None = Field(None, description="number of evenly spaced values (>= 2)")
+    label: str | None = Field(None, description="its name in labels (default: the parameter)")
+    design: Literal[DESIGNS] = Field("grid", description="grid (every combination), or random, lhs, sobol "
+                                                         "(scipy.stats.qmc: samples points in the ranges)")
+    parameters: dict[str, SweptSpec] | None = Field(
+        None, description='several swept parameters: NAME = { from = ..., to = ..., num = N } or { values = [...] }')
+    points: list[dict[str, Value]] | None = Field(
+        None, description='an explicit table of points: [{ V = "0.9 V_F", "ctrl.step" = "5 ms" }, ...]')
+    samples: int | None = Field(None, description="number of points of a random, lhs or sobol design")
+    seed: int = Field(0, description="seed of a random, lhs or sobol design (same seed, same points)")
+    max_runs: int = Field(MAX_RUNS, description="refuse a scenario with more runs (cases x points) than this")
+
+    @model_validator(mode="after")
+    def _one_form(self):
+        one = self.parameter is not None
+        given = [k for k, v in (("parameter", one), ("parameters", self.parameters is not None),
+                                ("points", self.points is not None)) if v]
+        if len(given) != 1:
+            raise ValueError("give one of parameter = \"NAME\" (with values or from, to, num), "
+                             "[sweep.parameters] or points = [...]"
+                             + (f" (got {', '.join(given)})" if given else ""))
+        if one:
+            if self.values is not None:
+                if not self.values:
+                    raise ValueError("values: expected a non-empty list")
+            elif None in (self.start, self.to, self.num):
+                raise ValueError("give values = [...] or from, to and num")
+            elif self.num < 2:
+                raise ValueError(f"num: must be an integer >= 2, got {self.num!r}")
+        else:
+            for k in ("values", "start", "to", "num", "label"):
+                if getattr(self, k) is not None:
+                    name = {"start": "from"}.get(k, k)
+                    raise ValueError(f"{name}: belongs to the one-parameter form (parameter = \"NAME\"); "
+                                     "with several, give it per parameter")
+        if self.parameters is not None and not self.parameters:
+            raise ValueError("parameters: expected at least one swept parameter")
+        if self.points is not None:
+            if not self.points:
+                raise ValueError("points: expected a non-empty list of tables")
+            names = list(self.points[0])
+            for k, p in enumerate(self.points):
+                if not p or set(p) != set(names):
+                    raise ValueError(f"points: point {k} sets {sorted(p)}, point 0 sets {sorted(names)}: "
+                                     "every point sets the same parameters")
+        sampled = self.design != "grid"
+        if self.points is not None and sampled:
+            raise ValueError(f"design: {self.design!r} samples ranges; a table of points is run as given "
+                             "(drop design)")
+        if sampled and self.samples is None:
+            raise ValueError(f"samples: missing (the number of points of the {self.design} design)")
+        if not sampled and self.samples is not None:
+            raise ValueError('samples: only for design = "random", "lhs" or "sobol"')
+        if self.samples is not None and self.samples < 1:
+            raise ValueError(f"samples: must be an integer >= 1, got {self.samples!r}")
+        if self.max_runs < 1:
+            raise ValueError(f"max_runs: must be an integer >= 1, got {self.max_runs!r}")
         return self
 
 
@@ -155,6 +230,10 @@ class PlotSpec(_Table):
     units: dict[str, str] = Field(default_factory=dict, description="display unit per variable (pint)")
     title: str = Field("", description="figure title (default: the description)")
     labels: dict[str, str] = Field(default_factory=dict, description="axis label per variable")
+    map: str | None = Field(None, description="the summary column a sweep's map shows, without its unit "
+                                              "(default: the tail ratio of the first plotted variable)")
+    boundary: float | None = Field(None, description="the level of the map drawn as its boundary "
+                                                     "(default 0.999 for a tail ratio: the peak is in the last quarter)")
 
 
 class MetricsSpec(_Table):
@@ -168,6 +247,33 @@ class MetricsSpec(_Table):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < 1:
             raise ValueError(f"must lie in (0, 1), got {v!r}")
         return float(v)
+
+
+STORES = ("auto", "files", "parquet")
+STORE_AUTO_RUNS = 64        # "auto": the Parquet store above this many runs, else a CSV + JSON per run
+
+
+class ResultsSpec(_Table):
+    """[results]: how a results folder stores the runs."""
+    store: Literal[STORES] = Field(
+        "auto", description=f"files (a CSV + JSON per run), parquet (summary.parquet + histories.parquet) "
+                            f"or auto (parquet above {STORE_AUTO_RUNS} runs)")
+    record_interval: int | Time | None = Field(
+        None, description='store every N-th communication point (an integer) or one per interval ("5 ms"); '
+                          "metrics use every point")
+
+    @field_validator("record_interval", mode="before")
+    def _interval(cls, v):
+        if isinstance(v, bool):
+            raise ValueError(f"expected an integer number of steps or a time such as '5 ms', got {v!r}")
+        if isinstance(v, int):
+            if v < 1:
+                raise ValueError(f"must be a whole number of steps >= 1, got {v!r}")
+            return v
+        t = _seconds(v)
+        if not t > 0:
+            raise ValueError(f"must be > 0, got {v!r}")
+        return t
 
 
 class OutputSpec(_Table):
@@ -189,6 +295,7 @@ class ScenarioSpec(_Table):
     sweep: SweepSpec | None = Field(None, description="[sweep] table")
     plot: PlotSpec = Field(default_factory=PlotSpec, description="[plot] table")
     metrics: MetricsSpec = Field(default_factory=MetricsSpec, description="[metrics] table")
+    results: ResultsSpec = Field(default_factory=ResultsSpec, description="[results] table")
     output: OutputSpec | None = Field(None, description="old place of record")
 
     @field_validator("name")
@@ -326,7 +433,8 @@ def keys_markdown() -> str:
     rows = ["| key | default | meaning |", "|---|---|---|"]
     tables = [("", ScenarioSpec), ("master.", MasterSpec), ("fmu.NAME.", FmuSpec),
               ("connection[].", ConnectionSpec), ("case[].", CaseSpec), ("sweep.", SweepSpec),
-              ("plot.", PlotSpec), ("metrics.", MetricsSpec)]
+              ("sweep.parameters.NAME.", SweptSpec), ("plot.", PlotSpec), ("metrics.", MetricsSpec),
+              ("results.", ResultsSpec)]
     for prefix, model in tables:
         for name, f in model.model_fields.items():
             if model is ScenarioSpec and name == "output":

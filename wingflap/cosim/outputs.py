@@ -12,12 +12,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from wingflap.results import plots as _plots
-from wingflap.results import files as _files
 from wingflap import units as _units
-from wingflap.cosim.scenario import Scenario, split_name
+from wingflap.cosim import sweep_plots as _sweep_plots
+from wingflap.cosim.scenario import Scenario, split_name, unit_of
+from wingflap.results import files as _files
+from wingflap.results import plots as _plots
 
-METRIC_NAMES = {"peak": "peak |{}|", "rms": "rms {}", "tail_ratio": "tail ratio of {}"}
+METRIC_NAMES = _files.METRIC_NAMES
+TERMINAL_RUNS = 12      # runs printed on the terminal; the rest are in the summary
 
 
 def units_of(sc: Scenario) -> dict:
@@ -30,13 +32,23 @@ def units_of(sc: Scenario) -> dict:
     return out
 
 
-def swept_unit(sc: Scenario):
-    """SI unit of the swept parameter (None: dimensionless or no sweep)."""
+def swept_unit(sc: Scenario, name: str | None = None):
+    """SI unit of a swept parameter (default the first; None: dimensionless or no sweep)."""
     if sc.sweep is None:
         return None
-    from wingflap.cosim.scenario import _targets
-    inst, var = _targets(sc.file, "sweep.parameter", sc.fmus, sc.sweep.parameter)[0]
-    return sc.fmus[inst].model.variables[var].unit
+    return unit_of(sc.fmus, name or sc.sweep.parameter)
+
+
+def swept(sc: Scenario) -> list:
+    """[(name, label, SI unit)] of every swept parameter."""
+    if sc.sweep is None:
+        return []
+    return [(n, lab, unit_of(sc.fmus, n)) for n, lab in zip(sc.sweep.names, sc.sweep.labels)]
+
+
+def plot_label(sc: Scenario, q: str) -> str:
+    """How the plots name a recorded variable: its [plot] label, else its name."""
+    return sc.plot.get("labels", {}).get(q, q)
 
 
 def run_stem(sc_or_label) -> str:
@@ -75,14 +87,20 @@ def write_run(res, sc: Scenario, folder: Path, plot: bool = True, stem: str | No
 
 
 def summary_rows(sc: Scenario, results: list) -> list:
-    """One row per run in display units (the scenario's [plot] units, else SI)."""
-    sweep = (sc.sweep.parameter, swept_unit(sc)) if sc.sweep is not None else None
-    rows = []
-    for r in results:
-        if not r.units:
-            r.units = units_of(sc)
-        rows.append(_files.summary_row(r, sc.plot["variables"], sc.plot["units"], sweep))
-    return rows
+    """One row per run in display units (the scenario's [plot] units, else SI),
+    units in the column names ('peak |h/b| [1]', 'V [m/s]')."""
+    return [_files.headed(*store_row(sc, r, sc.plot["variables"])) for r in results]
+
+
+def store_row(sc: Scenario, r, variables=None) -> tuple:
+    """(row, meta) of one run for the summary (files.summary_row); variables: whose
+    metrics (default every recorded one)."""
+    if not r.units:
+        r.units = units_of(sc)
+    row, meta = _files.summary_row(r, variables, sc.plot["units"], swept(sc), sc.plot.get("labels"))
+    if sc.sweep is not None and r.scenario.get("sweep", {}) and r.scenario["sweep"].get("text") is not None:
+        row["sweep_text"] = r.scenario["sweep"]["text"]
+    return row, meta
 
 
 def write_summary(sc: Scenario, results: list, folder: Path, plot: bool = True,
@@ -108,44 +126,29 @@ def write_summary(sc: Scenario, results: list, folder: Path, plot: bool = True,
         _plots.plot_runs(folder / f"{sc.name}.png", results, sc.plot["variables"], sc.plot["units"],
                          results[0].units, title=sc.title(), labels=sc.plot.get("labels"))
         files["png"] = str(final / f"{sc.name}.png")
-    if plot and sc.sweep is not None and len(sc.sweep.values) > 1:
-        _sweep_figure(sc, results, rows, folder / f"{sc.name}_sweep.png")
-        files["sweep_png"] = str(final / f"{sc.name}_sweep.png")
+    if plot and sc.sweep is not None and len(sc.sweep.points) > 1:
+        columns = {k: [r.get(k) for r in rows] for r0 in rows[:1] for k in r0}
+        files.update(sweep_figures(sc, columns, folder, final))
     return files
 
 
-def _sweep_figure(sc: Scenario, results: list, rows: list, path: Path) -> Path:
-    """Peaks (and the tail ratio, peak u) vs the swept parameter, axes in words and units."""
-    param, unit = sc.sweep.parameter, swept_unit(sc)
-    x_key = _files.column(param, unit)
-    scale, x_label = 1.0, f"{param} [{_units.unit_label(unit)}]"
-    if sc.V_F and all(isinstance(v, str) and "V_F" in v for v in sc.sweep.values):
-        scale = 1.0 / sc.V_F
-        x_label = f"{param} / V_F [1] (V_F = {sc.V_F:.2f} m/s)"
-    labels = sc.plot.get("labels", {})
-    cols, y_labels = [], {}
-    for q in sc.plot["variables"][:3]:
-        _, u = _units.display(results[0].units.get(q), sc.plot["units"].get(q))
-        key = f"{q}:peak [{u}]"
-        cols.append(key)
-        y_labels[key] = f"peak |{labels.get(q, q)}| [{u}]"
-    first = sc.plot["variables"][0]
-    key = f"{first}:tail_ratio [1]"
-    cols.append(key)
-    y_labels[key] = f"tail ratio of {labels.get(first, first)} [1]"
-    peak_u = [k for k in rows[0] if k.startswith("peak_u [")] if rows else []
-    if peak_u:
-        cols.append(peak_u[0])
-        y_labels[peak_u[0]] = "peak |u| " + peak_u[0][len("peak_u "):]
-    return _plots.plot_sweep(path, rows, x_key, cols, title=sc.title(), x_label=x_label,
-                             x_scale=scale, y_labels=y_labels)
+def sweep_figures(sc: Scenario, columns: dict, folder: Path, final: Path) -> dict:
+    """The figures of a sweep from its summary columns ({'peak |h/b| [1]': [...], ...}):
+    one parameter -> metrics vs it (<name>_sweep.png); two -> a map of the first plotted
+    variable's tail ratio over both, per case, with the boundary tail ratio = 1 drawn
+    (<name>_map.png); more -> a pair plot of the swept values coloured by it (<name>_pairs.png)."""
+    return _sweep_plots.figures(sc, swept(sc), columns, Path(folder), Path(final))
 
 
-def terminal_lines(sc: Scenario, results: list) -> list:
-    """The lines `wingflap run` prints per run: peaks in display units, units written."""
+def terminal_lines(sc: Scenario, results: list, total: int | None = None) -> list:
+    """The lines `wingflap run` prints per run (at most TERMINAL_RUNS): peaks in display
+    units, the unit written (none for a dimensionless value: 'peak |h/b| = 0.00248')."""
     lines = []
     labels = sc.plot.get("labels", {})
-    for r in results:
+
+    def num(x, u):
+        return f"{x:.4g}" if u in ("1", "") else f"{x:.4g} {u}"
+    for r in results[:TERMINAL_RUNS]:
         if not r.units:
             r.units = units_of(sc)
         m = r.metrics["variables"]
@@ -153,10 +156,13 @@ def terminal_lines(sc: Scenario, results: list) -> list:
         for q in sc.plot["variables"][:3]:
             if q in m:
                 f, u = _units.display(r.units.get(q), sc.plot["units"].get(q))
-                parts.append(f"peak |{labels.get(q, q)}| = {f * m[q]['peak']:.4g} {u}")
+                parts.append(f"peak |{labels.get(q, q)}| = {num(f * m[q]['peak'], u)}")
         c = r.metrics.get("control")
         if c and c["variable"] not in sc.plot["variables"][:3]:
             f, u = _units.display(r.units.get(c["variable"]), sc.plot["units"].get(c["variable"]))
-            parts.append(f"peak |u| = {f * c['peak_u']:.4g} {u}")
+            parts.append(f"peak |u| = {num(f * c['peak_u'], u)}")
         lines.append("  " + "  ".join(parts))
+    total = len(results) if total is None else total
+    if total > len(lines):
+        lines.append(f"  ... and {total - len(lines)} more runs (every run in the summary)")
     return lines

@@ -9,6 +9,10 @@ causalities, units against each modelDescription.xml) before any FMU runs.
 Every error is a :class:`ScenarioError` naming the file (or ``<dict>``), the
 key and what is wrong, with the closest known name.
 
+Split by job: wingflap.cosim.targets (ScenarioError, what a name sets),
+.timegrid (segments, an FMU's own step), .designs (the sweep's points: grid,
+random, lhs, sobol, a table), .variants (one concrete run resolved to SI).
+
 API (stable, also used by wingflap.ssp.export, wingflap.report):
     load(path, dist=None, overrides=None, stop=None) -> Scenario      a file
     from_dict(data, file="<dict>", dist=None, overrides=None, stop=None) -> Scenario
@@ -17,41 +21,48 @@ API (stable, also used by wingflap.ssp.export, wingflap.report):
     Scenario.connections, .start, .stop, .segments [(until, step)], .record
 
 Precedence of values in a run: shared [parameters] < [fmu.X.parameters] <
-case parameters < sweep value < overrides (``--set``).  An override of the
+case parameters < sweep point < overrides (``--set``).  An override of a
 swept parameter is refused (it would make every sweep point the same run).
 """
 from __future__ import annotations
 
-import math
 import os
 import tomllib
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from wingflap.cosim import format as _fmt
 from wingflap import units as _units
-from wingflap.fmi.info import BinaryError, ModelInfo, VariableInfo, check_binary, model_info  # noqa: F401
+from wingflap.cosim import designs as _designs
+from wingflap.cosim import format as _fmt
+from wingflap.cosim import variants as _variants
+from wingflap.cosim.designs import Sweep
+from wingflap.cosim.targets import (  # noqa: F401
+    DICT_FILE,
+    PLANT_MODEL,
+    SETTABLE,
+    ScenarioError,
+    closest,
+    settable,
+    split_name,
+    targets,
+    unit_of,
+)
+from wingflap.cosim.timegrid import _fmu_step, _segments, segment_steps, time_grid  # noqa: F401
+from wingflap.cosim.variants import flutter_speed_for  # noqa: F401
+from wingflap.fmi.info import (  # noqa: F401
+    BinaryError,
+    ModelInfo,
+    VariableInfo,
+    check_binary,
+    model_info,
+)
 
-PLANT_MODEL = "WingFlap"
 ALGORITHMS = _fmt.ALGORITHMS
-SETTABLE = ("parameter", "input")
-DICT_FILE = "<dict>"          # the "file" of a scenario built in Python
-
-
-class ScenarioError(ValueError):
-    """A bad scenario: ``file``, ``key`` (dotted path in the file) and ``message``."""
-
-    def __init__(self, file, key: str, message: str):
-        self.file, self.key, self.message = str(file), key, message
-        where = f"{self.file}: {key}: " if key else f"{self.file}: "
-        super().__init__(where + message)
-
-
-def _closest(name: str, names) -> str:
-    return _fmt.closest(name, names)
+_closest = closest
+_settable = settable
+_targets = targets
 
 
 # --------------------------------------------------------------- scenario model
@@ -105,13 +116,6 @@ class Case:
 
 
 @dataclass
-class Sweep:
-    parameter: str            # "var" (shared) or "inst.var"
-    values: list              # raw values as written (numbers or strings)
-    label: str = ""
-
-
-@dataclass
 class Scenario:
     """A validated scenario. A *concrete* scenario (no cases, no sweep) is one run."""
 
@@ -135,9 +139,13 @@ class Scenario:
     overrides: dict = field(default_factory=dict)   # "var"/"inst.var" -> raw value (--set)
     label: str = ""           # of a variant
     case_label: str = ""
-    sweep_value: float | None = None    # SI value of the swept parameter (variants)
-    sweep_text: str | None = None       # as written
+    sweep_value: float | None = None    # SI value of the (first) swept parameter (variants)
+    sweep_text: str | None = None       # as written (one parameter), "V = .., P_m = .." (several)
+    sweep_point: dict = field(default_factory=dict)   # swept name -> (SI value, as written)
+    results: dict = field(default_factory=dict)       # [results]: store, record_interval
     V_F: float | None = None            # m/s, when the plant is known
+    # the variants resolved (and so checked) at load; dataclasses.replace() drops it
+    _variants: list | None = field(default=None, init=False, repr=False, compare=False)
 
     # ----------------------------------------------------------------- runs
     @property
@@ -148,9 +156,15 @@ class Scenario:
         """Concrete runs: every case (or the base) x every sweep value."""
         if self.is_concrete:
             return [self]
+        if self._variants is not None:
+            return list(self._variants)
         cases = self.cases or [Case(label="")]
-        values = self.sweep.values if self.sweep else [None]
-        return [_variant(self, case, value) for case in cases for value in values]
+        points = self.sweep.points if self.sweep else [None]
+        return [_variants.variant(self, case, point) for case in cases for point in points]
+
+    def n_runs(self) -> int:
+        """How many concrete runs (cases x sweep points), without resolving them."""
+        return max(1, len(self.cases)) * (len(self.sweep.points) if self.sweep else 1)
 
     def time_grid(self) -> np.ndarray:
         """Communication points t_0 .. t_N (s): exact multiples of each segment's step."""
@@ -173,40 +187,15 @@ class Scenario:
             "V_F_m_s": self.V_F,
             "overrides": dict(self.overrides),
             "sweep": None if self.sweep is None and self.sweep_value is None else {
-                "parameter": self.sweep.parameter if self.sweep else None,
-                "value": self.sweep_value, "text": self.sweep_text},
+                "parameter": self.sweep.parameter if self.sweep else next(iter(self.sweep_point), None),
+                "value": self.sweep_value, "text": self.sweep_text,
+                "point": {k: {"value": si, "text": str(raw)} for k, (si, raw) in self.sweep_point.items()}},
             "fmus": {k: {"fmu": str(i.path), "flavour": i.flavour, "step": i.step,
                          "parameters": i.parameters} for k, i in self.fmus.items()},
             "connections": [{"from": c.source, "to": c.target, "derivative": c.derivative,
                              "delay": c.delay} for c in self.connections],
             "record": list(self.record),
         }
-
-
-def split_name(qualified: str):
-    """'plant.x[1]' -> ('plant', 'x[1]') (the instance name has no dot)."""
-    inst, dot, var = qualified.partition(".")
-    return inst, var
-
-
-def segment_steps(start: float, segments) -> list:
-    """Steps of each (until, h) segment from start (s): round((until - t0) / h)."""
-    steps, t0 = [], start
-    for until, h in segments:
-        steps.append(int(round((until - t0) / h)))
-        t0 = until
-    return steps
-
-
-def time_grid(start: float, segments) -> np.ndarray:
-    """The communication points (s): each segment's steps, its last point exactly until."""
-    pts = [np.array([start])]
-    t0 = start
-    for (until, h), n in zip(segments, segment_steps(start, segments)):
-        pts.append(t0 + h * np.arange(1, n + 1))
-        pts[-1][-1] = until
-        t0 = until
-    return np.concatenate(pts)
 
 
 # ------------------------------------------------------------------- loading
@@ -232,7 +221,9 @@ def resolve_fmu(file, key: str, spec: str, dist: Path | None, flavour: str = "na
                             f"({flavour} models: {', '.join(known)})") from None
     if not p.is_file():
         where = f" --dist {dist}" if dist else ""
-        raise ScenarioError(file, key, f"{p} does not exist: build it with `python build_fmu.py{where}`")
+        from wingflap.paths import REPO     # a checkout has build_fmu.py; an installed package, the command
+        build = "python build_fmu.py" if (REPO / "build_fmu.py").is_file() else "wingflap build"
+        raise ScenarioError(file, key, f"{p} does not exist: build it with `{build}{where}`")
     return p
 
 
@@ -321,130 +312,33 @@ def from_dict(data, file=DICT_FILE, dist: Path | None = None, overrides: dict | 
     plot = _plot(file, spec.plot, record, fmus)
     metrics = _metrics(file, spec.metrics, fmus, connections, plant)
     cases = _cases(file, spec.case, fmus)
-    sweep = _sweep(file, spec.sweep, fmus)
+    sweep = _designs.build(file, spec.sweep, fmus, len(cases))
     if sweep is not None:
-        swept = set(_targets(file, "sweep.parameter", fmus, sweep.parameter))
-        for k in value_over:
-            if swept & set(_targets(file, f"--set {k}", fmus, k)):
-                raise ScenarioError(file, f"--set {k}", f"{k} is the swept parameter ([sweep] parameter = "
-                                    f"{sweep.parameter!r}): --set would make every sweep point the same run; "
-                                    "drop --set or edit the sweep's values")
+        for swept_name in sweep.names:
+            swept = set(_targets(file, "sweep.parameter", fmus, swept_name))
+            for k in value_over:
+                if swept & set(_targets(file, f"--set {k}", fmus, k)):
+                    raise ScenarioError(file, f"--set {k}", f"{k} is a swept parameter ([sweep] {swept_name!r}): "
+                                        "--set would make every sweep point the same run; "
+                                        "drop --set or edit the sweep's values")
 
     sc = Scenario(name=name, file=Path(file) if str(file) != DICT_FILE else Path(DICT_FILE),
                   description=spec.description, fmus=fmus, connections=connections, start=m.start,
                   stop=stop_t, segments=segments, algorithm=m.algorithm, record=record, plot=plot,
                   metrics=metrics, plant=plant, shared=dict(spec.parameters), raw_fmu_parameters=raw_params,
-                  cases=cases, sweep=sweep, overrides=value_over)
+                  cases=cases, sweep=sweep, overrides=value_over,
+                  results={"store": spec.results.store, "record_interval": spec.results.record_interval})
     # Resolve the base now (and every variant): every value error shows at load time.
-    base = _variant(sc, Case(label=""), None) if sc.is_concrete else sc.variants()[0]
+    every = None if sc.is_concrete else sc.variants()
+    base = _variants.variant(sc, Case(label=""), None) if sc.is_concrete else every[0]
     sc.V_F = base.V_F
     sc.fmus = {k: replace(f, parameters=base.fmus[k].parameters if k in base.fmus else {})
                for k, f in sc.fmus.items()}
+    sc._variants = every      # resolved from the same values: the run needs not resolve them again
     return sc
 
 
 # ------------------------------------------------------------ pieces of load
-
-def _segments(file, m: _fmt.MasterSpec, stop_override):
-    """[(until, step)] from [master] step / steps and stop."""
-    start, stop = m.start, m.stop
-    if m.steps is not None:
-        if not m.steps:
-            raise ScenarioError(file, "master.steps", "expected a list of [until, step] pairs")
-        segs = []
-        for i, seg in enumerate(m.steps):
-            k = f"master.steps[{i}]"
-            if len(seg) != 2:
-                raise ScenarioError(file, k, f"expected [until, step], got {seg!r}")
-            until, h = seg
-            if not h > 0:
-                raise ScenarioError(file, k + "[1]", f"step must be > 0, got {h}")
-            segs.append((until, h))
-        if stop is None:
-            stop = segs[-1][0]
-    else:
-        h = 1e-3 if m.step is None else m.step
-        if not h > 0:
-            raise ScenarioError(file, "master.step", f"step must be > 0, got {h}")
-        if stop is None:
-            raise ScenarioError(file, "master.stop", "missing (the end time of the run, s)")
-        segs = [(stop, h)]
-    if stop_override is not None:
-        stop = float(stop_override)
-    if not stop > start:
-        raise ScenarioError(file, "master.stop", f"stop = {stop} s is not after start = {start} s")
-    # cut or check the segments against stop
-    out, t0 = [], start
-    for i, (until, h) in enumerate(segs):
-        k = f"master.steps[{i}]" if m.steps is not None else "master.stop"
-        if until <= t0:
-            raise ScenarioError(file, k, f"segment end {until} s is not after {t0} s")
-        end = min(until, stop)
-        n = (end - t0) / h
-        if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
-            if end < until:   # cut by --stop: round the cut down onto the grid
-                end = t0 + max(1, math.floor(n + 1e-9)) * h
-            else:
-                raise ScenarioError(file, k, f"step {h} s does not divide the segment "
-                                    f"[{t0}, {end}] s ({n:.6g} steps)")
-        out.append((end, h))
-        t0 = end
-        if t0 >= stop:
-            break
-    if t0 < stop - 1e-12:
-        raise ScenarioError(file, "master.stop", f"stop = {stop} s is after the last segment end {t0} s")
-    return out, t0
-
-
-def _fmu_step(file, key, h, start: float, segments) -> float | None:
-    """An FMU's own communication step (s): a whole multiple of the master's step
-    in every segment, and every segment a whole number of them (multi-rate)."""
-    if h is None:
-        return None
-    if not h > 0:
-        raise ScenarioError(file, key, f"must be > 0, got {h}")
-    t0 = start
-    for until, base in segments:
-        r = h / base
-        if abs(r - round(r)) > 1e-9 * max(1.0, r) or round(r) < 1:
-            raise ScenarioError(file, key, f"step {h!r} s is not a whole multiple of the master's step "
-                                f"{base!r} s ({r:.6g} master steps)")
-        n = (until - t0) / h
-        if abs(n - round(n)) > 1e-9 * max(1.0, n):
-            raise ScenarioError(file, key, f"step {h!r} s does not divide the master's segment "
-                                f"[{t0!r}, {until!r}] s ({n:.6g} steps)")
-        t0 = until
-    return h
-
-
-def _settable(file, key, inst: Instance, var: str) -> VariableInfo:
-    v = inst.model.variables.get(var)
-    if v is None:
-        raise ScenarioError(file, key, f"{inst.name} ({inst.model.model_name}) has no variable "
-                            f"{var!r}{_closest(var, inst.model.names(SETTABLE))}")
-    if v.causality not in SETTABLE:
-        raise ScenarioError(file, key, f"{inst.name}.{var} is an {v.causality}, it cannot be set "
-                            "(only parameters and input start values)")
-    if v.variability == "constant":
-        raise ScenarioError(file, key, f"{inst.name}.{var} is a constant")
-    return v
-
-
-def _targets(file, key, fmus: dict, name: str) -> list:
-    """Instances a key applies to: 'inst.var' -> that one; 'var' -> every instance having it."""
-    if "." in name:
-        inst, var = split_name(name)
-        if inst not in fmus:
-            raise ScenarioError(file, key, f"no instance {inst!r}{_closest(inst, fmus)}")
-        _settable(file, key, fmus[inst], var)
-        return [(inst, var)]
-    hits = [(i, name) for i, f in fmus.items()
-            if name in f.model.variables and f.model.variables[name].causality in SETTABLE]
-    if not hits:
-        every = {n for f in fmus.values() for n in f.model.names(SETTABLE)}
-        raise ScenarioError(file, key, f"no FMU instance has a parameter {name!r}{_closest(name, every)}")
-    return hits
-
 
 def _var(file, key, fmus, qualified: str) -> tuple:
     if not isinstance(qualified, str) or "." not in qualified:
@@ -529,7 +423,7 @@ def _plot(file, spec: _fmt.PlotSpec, record, fmus) -> dict:
         except Exception as e:
             raise ScenarioError(file, f"plot.units.{q}", f"cannot show {si or '1'} in {u!r}: {e}") from None
     return {"variables": list(variables), "units": dict(spec.units),
-            "title": spec.title, "labels": dict(spec.labels)}
+            "title": spec.title, "labels": dict(spec.labels), "map": spec.map, "boundary": spec.boundary}
 
 
 def _metrics(file, spec: _fmt.MetricsSpec, fmus, connections, plant) -> dict:
@@ -559,161 +453,3 @@ def _cases(file, specs, fmus) -> list:
     return out
 
 
-def _sweep(file, spec: _fmt.SweepSpec | None, fmus) -> Sweep | None:
-    if spec is None:
-        return None
-    _targets(file, "sweep.parameter", fmus, spec.parameter)
-    values = spec.values if spec.values is not None else _linspace(file, spec.start, spec.to, spec.num)
-    return Sweep(spec.parameter, list(values), spec.label or spec.parameter)
-
-
-def _linspace(file, lo, hi, num):
-    """Evenly spaced raw values; 'k V_F' endpoints stay relative to V_F."""
-    rel = _units.is_flutter_relative
-    if rel(lo) != rel(hi):
-        raise ScenarioError(file, "sweep", "from and to must both be relative to V_F or both not")
-    if rel(lo):
-        k0, k1 = (_units.to_si(x, None, V_F=1.0) for x in (lo, hi))
-        return [f"{k:.12g} V_F" for k in np.linspace(k0, k1, num)]
-    if isinstance(lo, str) or isinstance(hi, str):
-        try:
-            q0, q1 = _units.UREG.Quantity(lo), _units.UREG.Quantity(hi)
-            q1 = q1.to(q0.units)
-        except Exception as e:
-            raise ScenarioError(file, "sweep", f"cannot read from/to: {e}") from None
-        return [f"{x!r} {q0.units:~}" for x in np.linspace(q0.magnitude, q1.magnitude, num)]
-    return [float(x) for x in np.linspace(float(lo), float(hi), num)]
-
-
-# ----------------------------------------------------------------- variants
-
-@lru_cache(maxsize=256)
-def _flutter_cached(items: tuple) -> float:
-    from wingflap.physics.flutter import flutter_speed
-    return float(flutter_speed(dict(items)))
-
-
-def flutter_speed_for(params: dict) -> float:
-    """V_F (m/s, bending-torsion, wingflap.physics.flutter) for plant parameters (cached)."""
-    from wingflap.physics import model
-    p = model.parameters({k: v for k, v in params.items() if k in model.PARAMETER_NAMES})
-    # V_F is the speed the search finds: the flight speed V is not an input of
-    # it, so runs at many speeds share one search
-    return _flutter_cached(tuple(sorted((k, v) for k, v in p.items() if k != "V")))
-
-
-def _variant(sc: Scenario, case: Case, sweep_raw) -> Scenario:
-    """Resolve every value of one run (SI), in order of precedence:
-    shared [parameters] < [fmu.X.parameters] < case parameters < sweep value < overrides."""
-    file = sc.file
-    fmus = {k: v for k, v in sc.fmus.items() if k not in case.remove}
-    layers = [("parameters", sc.shared)]
-    layers += [(f"fmu.{inst}.parameters", {f"{inst}.{k}": v for k, v in p.items()})
-               for inst, p in sc.raw_fmu_parameters.items() if inst in fmus]
-    layers.append((f"case[{case.label}].parameters", case.parameters))
-    if sweep_raw is not None:
-        layers.append(("sweep.values", {sc.sweep.parameter: sweep_raw}))
-    layers.append(("--set", sc.overrides))
-    assigned = {}   # (inst, var) -> (key, raw)
-    by_case = set()  # targets the case itself sets
-    for prefix, table in layers:
-        for name, value in table.items():
-            if prefix == "--set":
-                key = f"--set {name}"
-                targets = _safe_targets(file, fmus, name)   # its instance may be removed in this case
-            else:
-                key = f"{prefix}.{split_name(name)[1] if prefix.startswith('fmu.') else name}"
-                targets = _targets(file, key, fmus, name)
-            for target in targets:
-                assigned[target] = (key, value)
-                if prefix.startswith("case["):
-                    by_case.add(target)
-    # overrides that replace a value the case sets itself: its label must say so
-    replaced = [o for o in sc.overrides if _safe_targets(file, fmus, o) & by_case]
-
-    def convert(key, inst, var, value, V_F):
-        info = fmus[inst].model.variables[var]
-        try:
-            v = _units.to_si(value, info.unit, V_F=V_F)
-        except _units.UnitError as e:
-            raise ScenarioError(file, key, str(e)) from None
-        if info.type in ("Integer", "Enumeration"):
-            if isinstance(v, bool) or float(v) != int(v):
-                raise ScenarioError(file, key, f"{inst}.{var} is an {info.type}, got {value!r}")
-            return int(v)
-        if info.type == "Boolean":
-            if not isinstance(v, bool):
-                raise ScenarioError(file, key, f"{inst}.{var} is a Boolean, got {value!r}")
-            return v
-        if info.type == "String":
-            return str(value)
-        if isinstance(v, bool):
-            raise ScenarioError(file, key, f"{inst}.{var} is Real, got {value!r}")
-        v = float(v)
-        if not math.isfinite(v):
-            raise ScenarioError(file, key, f"{inst}.{var} = {v} is not finite")
-        return v
-
-    resolved = {inst: {} for inst in fmus}
-    relative = []
-    for (inst, var), (key, value) in assigned.items():
-        if _units.is_flutter_relative(value):
-            relative.append((inst, var, key, value))
-        else:
-            resolved[inst][var] = convert(key, inst, var, value, None)
-    V_F = None
-    plant = sc.plant if sc.plant in fmus else None
-    if plant is not None:
-        try:
-            V_F = flutter_speed_for(resolved[plant])
-        except Exception as e:   # non-physical plant parameters, no flutter in range
-            if relative:
-                raise ScenarioError(file, relative[0][2], f"cannot compute V_F: {e}") from None
-    for inst, var, key, value in relative:
-        if plant is None:
-            raise ScenarioError(file, key, f"{value!r} needs V_F but there is no single {PLANT_MODEL} "
-                                "instance (set [master] plant = \"NAME\")")
-        resolved[inst][var] = convert(key, inst, var, value, V_F)
-
-    new_fmus = {k: replace(f, parameters=resolved[k]) for k, f in fmus.items()}
-    conns = [c for c in sc.connections if c.src[0] in new_fmus and c.dst[0] in new_fmus]
-    driven = {}
-    for c in conns:   # an input has one source (per run: cases may remove the other sources)
-        if c.target in driven:
-            where = f"case[{case.label}]" if case.label else "connection"
-            raise ScenarioError(file, where, f"{c.target} is driven by both {driven[c.target]} and "
-                                f"{c.source}{' (remove one instance in each [[case]])' if not case.label else ''}")
-        driven[c.target] = c.source
-    record = [q for q in sc.record if split_name(q)[0] in new_fmus]
-    control = sc.metrics.get("control")
-    metrics = dict(sc.metrics, control=control if control in record or
-                   (control and split_name(control)[0] in new_fmus) else None)
-    if metrics["control"] and split_name(metrics["control"])[0] in new_fmus and metrics["control"] not in record:
-        record.append(metrics["control"])
-    sweep_si = None
-    if sweep_raw is not None:
-        inst, var = _targets(file, "sweep.parameter", fmus, sc.sweep.parameter)[0]
-        sweep_si = resolved[inst][var]
-    case_label = case.label
-    if case_label and replaced:
-        case_label += " [--set " + ", ".join(f"{o} = {sc.overrides[o]}" for o in replaced) + "]"
-    parts = [p for p in (case_label, _sweep_label(sc, sweep_raw, sweep_si)) if p]
-    label = ", ".join(parts)
-    return replace(sc, fmus=new_fmus, connections=conns, record=record, metrics=metrics,
-                   cases=[], sweep=None, label=label, case_label=case.label,
-                   sweep_value=sweep_si,
-                   sweep_text=None if sweep_raw is None else str(sweep_raw), V_F=V_F)
-
-
-def _safe_targets(file, fmus, name) -> set:
-    """The targets of a name among these instances (none when its instance is absent)."""
-    try:
-        return set(_targets(file, name, fmus, name))
-    except ScenarioError:
-        return set()
-
-
-def _sweep_label(sc, raw, si):
-    if raw is None:
-        return ""
-    return f"{sc.sweep.label} = {raw}" if isinstance(raw, str) else f"{sc.sweep.label} = {si:g}"

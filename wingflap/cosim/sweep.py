@@ -22,22 +22,29 @@ second.  Runs are deterministic: the three ways give identical numbers.
 Ctrl-C or SIGTERM (``Terminated``, raised by the CLI's handler) stops the
 workers at once and raises :class:`Interrupted` after keeping the finished
 runs in ``<out>.incomplete/``; the target folder keeps the previous results.
+
+Above ``format.STORE_AUTO_RUNS`` runs (or with [results] store = "parquet") the
+runs go into one Parquet store (wingflap.results.store) as they arrive, not a
+CSV per run; such a sweep stopped by Ctrl-C, SIGTERM, a failed run or a killed
+client continues with ``resume=True`` (``wingflap run --resume``): the runs
+stored, known by their run key (batches.run_key: the concrete scenario and the
+FMUs' contents), are not run again.
 """
 from __future__ import annotations
 
-import math
 import os
 import signal
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from glob import escape as glob_escape
 from pathlib import Path
 
 from wingflap.cosim import outputs as _outputs
-from wingflap.results.files import ResultsFolder
+from wingflap.cosim.batches import BATCHES_PER_WORKER, batches, run_batch  # noqa: F401
 from wingflap.cosim.scenario import Scenario
+from wingflap.results.files import ResultsFolder
 
-BATCHES_PER_WORKER = 2
+_run_batch = run_batch      # the old private name
 
 
 class Terminated(BaseException):
@@ -48,26 +55,27 @@ class Interrupted(Exception):
     """A sweep stopped by Ctrl-C or SIGTERM: ``done`` of ``total`` runs finished,
     kept in ``kept`` (None when nothing was written); ``signal`` is SIGINT or SIGTERM."""
 
-    def __init__(self, done: int, total: int, kept, sig: int):
+    def __init__(self, done: int, total: int, kept, sig: int, resumable: bool = False):
         self.done, self.total, self.kept, self.signal = done, total, kept, sig
         where = f"the finished runs are in {kept} (marked incomplete)" if kept else "nothing was written"
+        if kept and resumable:
+            where += "; continue with --resume"
         super().__init__(f"interrupted: {done} of {total} runs done; {where}")
 
 
 @dataclass
 class Summary:
-    results: list                 # RunResult in variant order
+    results: list                 # RunResult in variant order (a store: the first few, no histories)
     files: dict = field(default_factory=dict)
     rows: list = field(default_factory=list)
+    n_runs: int = 0               # runs of the scenario (a resumed store: stored before too)
+    store: Path | None = None     # the folder of a Parquet store (wingflap.load_results)
+
+    def __post_init__(self):
+        self.n_runs = self.n_runs or len(self.results)
 
 
 # ------------------------------------------------------------------- workers
-
-def _run_batch(batch):
-    """[(index, variant)] -> [(index, RunResult)] (in a worker or here)."""
-    from wingflap.cosim import master
-    return [(i, master.run(v, out_dir=None)) for i, v in batch]
-
 
 @contextmanager
 def _children_ignore_sigint():
@@ -104,20 +112,13 @@ def _single_threaded_blas():
                 os.environ.pop(k, None)
 
 
-def batches(jobs: list, workers: int, per_worker: int = BATCHES_PER_WORKER) -> list:
-    """Split [(index, variant)] into about per_worker batches per worker (order kept)."""
-    n = max(1, min(len(jobs), workers * per_worker))
-    size = math.ceil(len(jobs) / n)
-    return [jobs[k:k + size] for k in range(0, len(jobs), size)]
-
-
 def _local_runs(jobs, n, on_result):
     from multiprocessing import get_context
 
     with _single_threaded_blas(), _children_ignore_sigint():
         pool = get_context("spawn").Pool(n)
     try:
-        for batch in pool.imap_unordered(_run_batch, batches(jobs, n)):
+        for batch in pool.imap_unordered(run_batch, batches(jobs, n)):
             for i, res in batch:
                 on_result(i, res)
         pool.close()
@@ -134,16 +135,25 @@ def _progress(total, desc):
 
 
 def run_variants(variants: list, workers: int | None = None, scheduler: str | None = None,
-                 desc: str = "runs", on_result=None) -> list:
+                 desc: str = "runs", on_result=None, keep: bool = True, skip=()) -> list:
     """RunResults of concrete scenarios, in order (see the module docstring).
 
-    on_result(index, result): called in this process as each run arrives."""
+    on_result(index, result): called in this process as each run arrives (once per
+    run: a batch that a lost Dask worker had is run again elsewhere, and a run that
+    arrives twice is passed on once); keep=False: return no results (a store keeps
+    them); skip: indices not to run (already stored)."""
     results = [None] * len(variants)
-    jobs = list(enumerate(variants))
+    skip = set(skip)
+    jobs = [(i, v) for i, v in enumerate(variants) if i not in skip]
     bar = _progress(len(jobs), desc)
+    seen = set()
 
     def arrived(i, res):
-        results[i] = res
+        if i in seen:
+            return
+        seen.add(i)
+        if keep:
+            results[i] = res
         bar.update()
         if on_result is not None:
             on_result(i, res)
@@ -155,19 +165,28 @@ def run_variants(variants: list, workers: int | None = None, scheduler: str | No
         elif n > 1:
             _local_runs(jobs, n, arrived)
         else:
-            for i, res in _run_batch(jobs):
-                arrived(i, res)
+            for batch in batches(jobs, 1):
+                for i, res in run_batch(batch):
+                    arrived(i, res)
     finally:
         bar.close()
     return results
 
 
 def run_all(sc: Scenario, out_dir=None, workers: int | None = None, scheduler: str | None = None,
-            plot: bool = True) -> Summary:
+            plot: bool = True, resume: bool = False) -> Summary:
     """Every variant of ``sc``; files in out_dir (None: nothing written).
 
     The folder is replaced as a whole when every run is in (result_files.ResultsFolder);
-    on Ctrl-C/SIGTERM the finished runs go to <out_dir>.incomplete/ and Interrupted is raised."""
+    on Ctrl-C/SIGTERM the finished runs go to <out_dir>.incomplete/ and Interrupted is raised.
+    A sweep of more than format.STORE_AUTO_RUNS runs (or [results] store = "parquet")
+    writes the Parquet store (wingflap.results.store); resume: continue an interrupted one."""
+    if out_dir is not None and uses_store(sc):
+        return _run_into_store(sc, Path(out_dir), workers, scheduler, plot, resume)
+    if resume:
+        from wingflap.cosim.scenario import ScenarioError
+        raise ScenarioError(sc.file, "--resume", f"{sc.n_runs()} run(s) written as a CSV per run: --resume "
+                            "continues a Parquet store only (set [results] store = \"parquet\")")
     variants = sc.variants()
     single = len(variants) == 1
     stems = [_outputs.run_stem(v) if single else f"{i:02d}_{_outputs.run_stem(v)}"
@@ -208,3 +227,113 @@ def run_all(sc: Scenario, out_dir=None, workers: int | None = None, scheduler: s
     return summary
 
 
+
+
+# ------------------------------------------------------------ the Parquet store
+
+def uses_store(sc: Scenario) -> bool:
+    """Whether the runs of sc go into the Parquet store ([results] store; auto: above
+    format.STORE_AUTO_RUNS runs, so a small scenario keeps its CSV per run)."""
+    from wingflap.cosim.format import STORE_AUTO_RUNS
+    store = sc.results.get("store", "auto")
+    return store == "parquet" or (store == "auto" and sc.n_runs() > STORE_AUTO_RUNS)
+
+
+def _resumable(out: Path):
+    """The unfinished store to continue: <out>.incomplete/, else the staging folder
+    of a client that died (.NAME.partial-PID whose PID is gone); None if neither."""
+    kept = out.parent / f"{out.name}.incomplete"
+    if (kept / "manifest.json").is_file():
+        return kept
+    for p in sorted(out.parent.glob(f".{out.name}.partial-*")):
+        try:
+            pid = int(p.name.rsplit("-", 1)[1])
+            os.kill(pid, 0)
+            continue                  # a live client owns it
+        except (ValueError, ProcessLookupError):
+            pass
+        except PermissionError:
+            continue
+        if (p / "manifest.json").is_file():
+            return p
+    return None
+
+
+def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, resume: bool) -> Summary:
+    import hashlib
+    import json
+    import shutil
+    from wingflap.cosim.batches import fmu_hash, run_key
+    from wingflap.cosim.scenario import ScenarioError
+    from wingflap.results import store as _store
+
+    variants = sc.variants()
+    hashes = {p: fmu_hash(p) for p in sorted({str(i.path) for v in variants for i in v.fmus.values()})}
+    keys = [run_key(v, hashes) for v in variants]
+    manifest = {"scenario": sc.name, "file": str(sc.file), "runs": len(variants),
+                "sweep_key": hashlib.sha256("\n".join(keys).encode()).hexdigest(),
+                "fmus": {Path(p).name: h for p, h in hashes.items()}, "keys": keys}
+    names, units = [], {}
+    for v in variants:
+        for q, u in _outputs.units_of(v).items():
+            if q not in units:
+                names.append(q)
+                units[q] = u
+    swept = [(lab, unit) for _, lab, unit in _outputs.swept(sc)]
+    source = _resumable(out) if resume else None
+    first = {}
+    with ResultsFolder(out) as folder:
+        _store_files = folder.path
+        from wingflap.results.files import write_json
+        write_json(_store_files / "manifest.json", manifest)
+        writer = _store.StoreWriter(folder.path, names, units, swept)
+        skip = set()
+        if source is not None:
+            old = json.loads((source / "manifest.json").read_text())
+            stored = _store.stored_runs(source)
+            if old.get("sweep_key") != manifest["sweep_key"] or any(
+                    i >= len(keys) or keys[i] != k for k, i in stored.items()):
+                raise ScenarioError(sc.file, "--resume", f"{source} holds runs of a different scenario or "
+                                    "FMUs (the scenario, a value it resolves to or an FMU file changed since): "
+                                    "run without --resume to start the sweep again")
+            _store.adopt(source, folder.path)
+            writer.part = len(list((folder.path / _store._PARTS).glob("part-*.parquet")))
+            skip = set(stored.values())
+
+        def arrived(i, res):
+            v = variants[i]
+            row, meta = _outputs.store_row(sc, res)
+            point = {lab: si for (name, lab, _u) in _outputs.swept(sc)
+                     for nm, (si, _raw) in v.sweep_point.items() if nm == name}
+            writer.add(i, keys[i], res, v.case_label, point, row, meta)
+            if len(first) < _outputs.TERMINAL_RUNS:     # metrics only: the histories are stored
+                first[i] = replace(res, time=res.time[:0], data=res.data[:0])
+        try:
+            run_variants(variants, workers, scheduler, desc=sc.name, on_result=arrived, keep=False, skip=skip)
+        except BaseException as e:
+            # whole runs only: flush the buffered ones, keep the store for --resume
+            writer.flush()
+            done = len(_store.stored_runs(folder.path))
+            kept = None
+            sig = signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT
+            if done:
+                kept = folder.keep_incomplete({"interrupted_by": signal.Signals(sig).name if isinstance(
+                    e, (KeyboardInterrupt, Terminated)) else f"{type(e).__name__}: {e}",
+                    "runs_done": done, "runs_total": len(variants), "resume": "wingflap run ... --resume"})
+            if isinstance(e, (KeyboardInterrupt, Terminated)):
+                raise Interrupted(done, len(variants), kept, sig, resumable=True) from None
+            raise
+        files = {k: str(folder.target / Path(v).name) for k, v in writer.finish(manifest).items()}
+        if plot and sc.sweep is not None and len(sc.sweep.points) > 1:
+            table = _store.summary_table(folder.path)
+            columns = {}
+            for f in table.schema:
+                if f.name in ("run", "key"):
+                    continue
+                unit = json.loads(f.metadata[b"unit"]) if f.metadata and b"unit" in f.metadata else None
+                columns[f"{f.name} [{unit}]" if unit is not None else f.name] = table.column(f.name).to_pylist()
+            files.update(_outputs.sweep_figures(sc, columns, folder.path, folder.target))
+        folder.commit()
+    if source is not None:
+        shutil.rmtree(source, ignore_errors=True)
+    return Summary([first[i] for i in sorted(first)], files, n_runs=len(variants), store=out)

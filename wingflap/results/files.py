@@ -145,42 +145,71 @@ def write_table(path, rows: list) -> Path:
 
 # ------------------------------------------------------------ summary rows
 
-METRIC_UNITS = {"peak": "same", "rms": "same", "decay_time": "s", "tail_ratio": "1"}
+METRIC_UNITS = {"peak": "same", "rms": "same", "decay_time": "s", "tail_ratio": "1",
+                "t_peak": "s", "final": "same"}
+# Summary columns are named as the plots label them: the words of the metric around the
+# variable's [plot] label; the CSV header adds " [unit]", Parquet keeps the unit, the
+# variable and the metric in the field's metadata (what programs should read).
+METRIC_NAMES = {"peak": "peak |{}|", "rms": "rms {}", "decay_time": "decay time of {}",
+                "tail_ratio": "tail ratio of {}", "t_peak": "time of peak |{}|", "final": "final |{}|"}
+SUMMARY_METRICS = ("peak", "rms", "decay_time", "tail_ratio")
+
+
+def metric_column(metric: str, label: str) -> str:
+    """'peak |h/b|': a summary column as the plots label it (no unit)."""
+    return METRIC_NAMES[metric].format(label)
 
 
 def summary_row(result, variables: list | None = None, shown: dict | None = None,
-                sweep: tuple | None = None) -> dict:
-    """One flat row of the summary table: label, sweep value, main metrics, each
-    column header with the unit its values are in (display units: ``shown``
-    maps a name to the unit to show it in, e.g. the scenario's [plot] units;
-    sweep: (swept parameter, its SI unit))."""
-    s, shown = result.scenario, shown or {}
+                swept: list | None = None, labels: dict | None = None,
+                metrics: tuple = SUMMARY_METRICS) -> tuple:
+    """(row, meta): one flat row of the summary table and its columns' metadata
+    ({column: {"unit", "variable", "metric"}}).  Columns: label, case, every swept
+    value (SI; swept: [(name, label, SI unit)]), V_F, the metrics of ``variables``
+    in display units (``shown``: name -> unit, the scenario's [plot] units; labels:
+    name -> its [plot] label), peak |u| and the control energy.  ``headed(row, meta)``
+    gives the row with the units in the column names (summary.csv)."""
+    s, shown, labels = result.scenario, shown or {}, labels or {}
     row = {"label": result.label, "case": s.get("case", "")}
-    sw = s.get("sweep") or {}
-    if sw and sweep is not None:
-        row[column(*sweep)] = sw.get("value")
-        if sw.get("text"):
-            row["sweep_text"] = sw.get("text")
+    meta = {}
+    point = (s.get("sweep") or {}).get("point") or {}
+    for name, lab, unit in swept or []:
+        if name in point:
+            row[lab] = point[name]["value"]
+            meta[lab] = {"unit": _units.unit_label(unit), "variable": name, "text": point[name]["text"]}
     if s.get("V_F_m_s"):
-        row[column("V_F", "m/s")] = s["V_F_m_s"]
+        row["V_F"] = s["V_F_m_s"]
+        meta["V_F"] = {"unit": "m/s"}
     for n in variables or result.names:
         m = result.metrics["variables"].get(n)
         if not m:
             continue
         factor, label = _units.display(result.units.get(n), shown.get(n))
-        for k in ("peak", "rms", "decay_time", "tail_ratio"):
-            if METRIC_UNITS[k] == "same":
-                row[f"{n}:{k} [{label}]"] = None if m[k] is None else factor * m[k]
-            else:
-                row[f"{n}:{k} [{METRIC_UNITS[k]}]"] = m[k]
+        for k in metrics:
+            col = metric_column(k, labels.get(n, n))
+            same = METRIC_UNITS[k] == "same"
+            row[col] = None if m[k] is None else (factor * m[k] if same else m[k])
+            meta[col] = {"unit": label if same else METRIC_UNITS[k], "variable": n, "metric": k}
     c = result.metrics.get("control")
     if c:
         v = c["variable"]
         factor, label = _units.display(result.units.get(v), shown.get(v))
-        row[f"peak_u [{label}]"] = factor * c["peak_u"]
-        row[f"control_energy [({label})2.s]"] = factor ** 2 * c["control_energy"]
-    return row
+        lab = labels.get(v, split_name_var(v))
+        row[f"peak |{lab}|"] = factor * c["peak_u"]
+        meta[f"peak |{lab}|"] = {"unit": label, "variable": v, "metric": "peak_u"}
+        row[f"control energy of {lab}"] = factor ** 2 * c["control_energy"]
+        meta[f"control energy of {lab}"] = {"unit": f"({label})2.s", "variable": v, "metric": "control_energy"}
+    return row, meta
 
+
+def split_name_var(q: str) -> str:
+    """'plant.u' -> 'u' (the control's short name in column labels)."""
+    return q.partition(".")[2] or q
+
+
+def headed(row: dict, meta: dict) -> dict:
+    """The row with each column's unit in its name: 'peak |h/b| [1]', 'V [m/s]'."""
+    return {(f"{k} [{meta[k]['unit']}]" if k in meta and "unit" in meta[k] else k): v for k, v in row.items()}
 
 
 # ------------------------------------------------------------ results folder

@@ -81,3 +81,85 @@ def plot_sweep(path, rows: list, x: str, columns: list, title: str = "", x_label
     if legend:
         axes[0, 0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     return _save(plt, fig, path, legend, title)
+
+
+def plot_map(path, panels: list, x_label: str, y_label: str, z_label: str, boundary: float | None = None,
+             boundary_label: str = "", title: str = "") -> Path:
+    """A metric over two swept parameters, one panel per case.
+
+    panels: [(case, xs, ys, zs)] (arrays of equal length; a grid or scattered points:
+    a regular grid is drawn as cells, scattered points triangulated); boundary: the
+    level drawn as a black line (e.g. where a response stops decaying)."""
+    import numpy as np
+    plt, fig, axes = _figure(1)
+    plt.close(fig)
+    n = max(1, len(panels))
+    fig, axes = plt.subplots(1, n, figsize=(4.6 * n + 1.2, 4.0), squeeze=False, sharey=True)
+    zs_all = np.concatenate([np.asarray(p[3], float) for p in panels]) if panels else np.array([0.0])
+    finite = zs_all[np.isfinite(zs_all)]
+    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    image = None
+    for ax, (case, xs, ys, zs) in zip(axes[0], panels):
+        xs, ys, zs = (np.asarray(a, float) for a in (xs, ys, zs))
+        ux, uy = np.unique(xs), np.unique(ys)
+        grid = len(ux) * len(uy) == len(xs) and len(ux) > 1 and len(uy) > 1
+        if grid:
+            Z = np.full((len(uy), len(ux)), np.nan)
+            Z[np.searchsorted(uy, ys), np.searchsorted(ux, xs)] = zs
+            image = ax.pcolormesh(ux, uy, Z, shading="nearest", vmin=vmin, vmax=vmax, cmap="viridis")
+            if boundary is not None and np.nanmin(Z) < boundary < np.nanmax(Z):
+                ax.contour(ux, uy, Z, levels=[boundary], colors="k", linewidths=1.5)
+        else:
+            image = ax.tricontourf(xs, ys, zs, levels=20, vmin=vmin, vmax=vmax, cmap="viridis")
+            ax.plot(xs, ys, "k.", ms=2)
+            if boundary is not None and np.nanmin(zs) < boundary < np.nanmax(zs):
+                ax.tricontour(xs, ys, zs, levels=[boundary], colors="k", linewidths=1.5)
+        ax.set_title(case or "", fontsize=9)
+        ax.set_xlabel(x_label)
+        ax.grid(True, alpha=0.2)
+    axes[0, 0].set_ylabel(y_label)
+    if image is not None:
+        bar = fig.colorbar(image, ax=list(axes[0]), shrink=0.9)
+        bar.set_label(z_label)
+    if boundary is not None and boundary_label:
+        fig.text(0.01, 0.01, f"black line: {boundary_label}", fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_pairs(path, columns: dict, color: str, title: str = "") -> Path:
+    """A pair plot: every two of ``columns`` ({axis label: values}) against each other,
+    points coloured by ``color`` (one of the keys given as well: its label and values)."""
+    import numpy as np
+    names = [k for k in columns if k != color]
+    n = len(names)
+    plt, fig, axes = _figure(1)
+    plt.close(fig)
+    fig, axes = plt.subplots(n, n, figsize=(2.4 * n + 1.5, 2.4 * n), squeeze=False)
+    c = np.asarray(columns[color], float)
+    image = None
+    for i, yi in enumerate(names):
+        for j, xj in enumerate(names):
+            ax = axes[i, j]
+            if i == j:
+                ax.hist(np.asarray(columns[xj], float), bins=20, color="0.6")
+            else:
+                image = ax.scatter(np.asarray(columns[xj], float), np.asarray(columns[yi], float),
+                                   c=c, s=8, cmap="viridis")
+            if i == n - 1:
+                ax.set_xlabel(xj, fontsize=8)
+            if j == 0:
+                ax.set_ylabel(yi, fontsize=8)
+            ax.tick_params(labelsize=7)
+    if image is not None:
+        fig.colorbar(image, ax=list(axes.ravel()), shrink=0.8).set_label(color)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    return Path(path)
