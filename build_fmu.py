@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
 """Build every wingflap FMU into dist/ (see `python build_fmu.py --help`; the same as `wingflap build`)."""
+
 import sys
 
 from wingflap.cli.build import main

@@ -5,12 +5,13 @@
 flutter_speed() is what scenarios call to express speeds as fractions of V_F;
 target: under 50 ms to 0.01 ft/s (the brentq tolerance is 1e-5 m/s).
 """
+
 from __future__ import annotations
 
 import time
 
-from wingflap.physics import flutter as F
 from wingflap.declarations import ft_per_s
+from wingflap.physics import flutter as F
 
 
 def best_of(fn, repeat):
@@ -23,7 +24,7 @@ def best_of(fn, repeat):
 
 
 def main() -> None:
-    F.flutter_speed()                                   # warm imports and caches
+    F.flutter_speed()  # warm imports and caches
     rows = [
         ("flutter_speed() eigen, bending-torsion", lambda: F.flutter_speed(), 20),
         ("flutter_speed(mode=None) eigen", lambda: F.flutter_speed(mode=None), 20),

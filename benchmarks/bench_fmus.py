@@ -15,6 +15,7 @@ count on around it), a number a loaded machine does not change.
 
 Usage: python benchmarks/bench_fmus.py [--steps N] [--repeat R] [--callgrind] [--models WingFlap LQR ...]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,8 +27,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from wingflap.fmus import native as build_native
 from wingflap.fmi import host as harness
+from wingflap.fmus import native as build_native
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_peers import cpu_model  # noqa: E402
@@ -39,9 +40,15 @@ TARGET_NS = 200.0
 def instructions_per_step(host: Path, unzipped: Path, tmp: Path, steps: int = 20_000) -> float:
     """Instructions (callgrind's Ir) of one set inputs + doStep + get outputs."""
     out = tmp / f"callgrind.{unzipped.name}.out"
-    res = harness.run_host(host, unzipped, stop=1.0, step=1e-3, bench=steps, timeout=900,
-                           wrapper=["valgrind", "--tool=callgrind", "--collect-atstart=no",
-                                    f"--callgrind-out-file={out}"])
+    res = harness.run_host(
+        host,
+        unzipped,
+        stop=1.0,
+        step=1e-3,
+        bench=steps,
+        timeout=900,
+        wrapper=["valgrind", "--tool=callgrind", "--collect-atstart=no", f"--callgrind-out-file={out}"],
+    )
     if not res.ok:
         raise RuntimeError(f"the C host under callgrind failed: {res.stderr[-500:]}")
     total = re.search(r"^(?:summary|totals):\s+(\d+)", out.read_text(), re.M)
@@ -51,18 +58,26 @@ def instructions_per_step(host: Path, unzipped: Path, tmp: Path, steps: int = 20
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=500_000, help="steps timed per measure")
-    ap.add_argument("--repeat", type=int, default=5,
-                    help="measures per model; the best is printed (the least disturbed by other load)")
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=5,
+        help="measures per model; the best is printed (the least disturbed by other load)",
+    )
     ap.add_argument("--callgrind", action="store_true", help="also count instructions (valgrind)")
     ap.add_argument("--models", nargs="*", default=None, help="default: every native model")
     args = ap.parse_args(argv)
     models = args.models or build_native.available_models()
     if args.callgrind and not shutil.which("valgrind"):
         ap.error("--callgrind needs valgrind on PATH")
-    print(f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
-          f"load average {os.getloadavg()[0]:.2f}; best of {args.repeat} measures of {args.steps} steps")
-    print(f"{'model':<18} {'doStep ns':>10} {'set+step+get ns':>16} {'instructions':>13} "
-          f"{'inputs':>7} {'outputs':>8}  target")
+    print(
+        f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+        f"load average {os.getloadavg()[0]:.2f}; best of {args.repeat} measures of {args.steps} steps"
+    )
+    print(
+        f"{'model':<18} {'doStep ns':>10} {'set+step+get ns':>16} {'instructions':>13} "
+        f"{'inputs':>7} {'outputs':>8}  target"
+    )
     missed = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -88,8 +103,10 @@ def main(argv=None) -> int:
                     missed.append(model)
             ir = f"{instructions_per_step(host, unzipped, tmp):13.0f}" if args.callgrind else f"{'':13}"
             print(f"{model:<18} {b['doStep_ns']:10.1f} {full:16.1f} {ir} {n_in:7d} {n_out:8d}  {verdict}")
-    print(f"\ncontrollers' set inputs + doStep + get outputs <= {TARGET_NS:g} ns: "
-          + ("met by all" if not missed else f"missed by {', '.join(missed)}"))
+    print(
+        f"\ncontrollers' set inputs + doStep + get outputs <= {TARGET_NS:g} ns: "
+        + ("met by all" if not missed else f"missed by {', '.join(missed)}")
+    )
     return 0
 
 

@@ -36,6 +36,7 @@ the numpy loop, within 3x of the C floor.
 Usage: python benchmarks/bench_peers.py [--stop 10] [--step 1e-3] [--repeat 3]
        [--profile]   (adds a pyinstrument profile of our master's run, if installed)
 """
+
 from __future__ import annotations
 
 import argparse
@@ -56,14 +57,14 @@ from wingflap.fmus import native as build_native
 from wingflap.physics import control, loads, model
 from wingflap.ssp import export as ssp
 
-MODELS = ("WingFlap", "LQR", "Disturbance")   # the native FMUs of the system
+MODELS = ("WingFlap", "LQR", "Disturbance")  # the native FMUs of the system
 
-SHORT = 0.1   # s: the short run whose cost is subtracted (setup and teardown)
+SHORT = 0.1  # s: the short run whose cost is subtracted (setup and teardown)
 
 
 def plant_alone_toml(stop: float, step: float) -> str:
     """The plant by itself (no connections): our master's own cost per step, beside fmpy's."""
-    return f'''name = "bench_plant_alone"
+    return f"""name = "bench_plant_alone"
 record = ["plant.h", "plant.alpha", "plant.beta", "plant.u", "plant.f_b"]
 [master]
 stop = {stop!r}
@@ -74,11 +75,12 @@ zeta_beta = 0.02
 alpha_0 = 0.01
 [fmu.plant]
 fmu = "WingFlap"
-'''
+"""
 
 
-def scenario_toml(stop: float, step: float, algorithm: str, name: str = "bench_peers",
-                  speeds: str | None = None) -> str:
+def scenario_toml(
+    stop: float, step: float, algorithm: str, name: str = "bench_peers", speeds: str | None = None
+) -> str:
     """The closed loop plant + LQR + blast as a scenario; at V = 1.02 V_F, or swept
     over ``speeds`` (a [sweep] table body, e.g. from/to/num) by bench_sweep.py."""
     conns = "".join(f'[[connection]]\nfrom = "plant.x[{k}]"\nto = "ctrl.x[{k}]"\n' for k in range(1, 11))
@@ -111,8 +113,9 @@ to = "plant.u"
 
 def load(tmp: Path, dist: Path, stop: float, step: float, algorithm: str) -> scenario.Scenario:
     path = tmp / f"bench_{algorithm}_{stop:g}.toml"
-    path.write_text(plant_alone_toml(stop, step) if algorithm == "plant-alone"
-                    else scenario_toml(stop, step, algorithm))
+    path.write_text(
+        plant_alone_toml(stop, step) if algorithm == "plant-alone" else scenario_toml(stop, step, algorithm)
+    )
     return scenario.load(path, dist=dist)
 
 
@@ -129,18 +132,28 @@ def best_of(fn, repeat: int) -> tuple:
 def marginal(fn_long, fn_short, n_long: int, n_short: int, repeat: int) -> dict:
     t_long, out = best_of(fn_long, repeat)
     t_short, _ = best_of(fn_short, repeat)
-    return {"total_s": t_long, "per_step_s": (t_long - t_short) / (n_long - n_short),
-            "wall_per_step_s": t_long / n_long, "result": out}
+    return {
+        "total_s": t_long,
+        "per_step_s": (t_long - t_short) / (n_long - n_short),
+        "wall_per_step_s": t_long / n_long,
+        "result": out,
+    }
 
 
 # ---------------------------------------------------------------- peers
+
 
 def peer_master(tmp, dist, stop, step, algorithm, repeat, loop="native"):
     sc_long = load(tmp, dist, stop, step, algorithm)
     sc_short = load(tmp, dist, SHORT, step, algorithm)
     n, m = round(stop / step), round(SHORT / step)
-    return marginal(lambda: master.run(sc_long, plot=False, loop=loop),
-                    lambda: master.run(sc_short, plot=False, loop=loop), n, m, repeat)
+    return marginal(
+        lambda: master.run(sc_long, plot=False, loop=loop),
+        lambda: master.run(sc_short, plot=False, loop=loop),
+        n,
+        m,
+        repeat,
+    )
 
 
 # ---------------------------------------------------------------- C floor
@@ -175,9 +188,15 @@ int64_t floor_loop(const call_t *calls, int64_t n_calls, int64_t n_steps, double
 
 
 class _Call(ctypes.Structure):
-    _fields_ = [("kind", ctypes.c_int64), ("fn", ctypes.c_void_p), ("c", ctypes.c_void_p),
-                ("vr", ctypes.c_void_p), ("n", ctypes.c_int64), ("buf", ctypes.c_void_p),
-                ("stride", ctypes.c_int64)]
+    _fields_ = [
+        ("kind", ctypes.c_int64),
+        ("fn", ctypes.c_void_p),
+        ("c", ctypes.c_void_p),
+        ("vr", ctypes.c_void_p),
+        ("n", ctypes.c_int64),
+        ("buf", ctypes.c_void_p),
+        ("stride", ctypes.c_int64),
+    ]
 
 
 def compile_floor(tmp: Path):
@@ -186,8 +205,7 @@ def compile_floor(tmp: Path):
     src.write_text(FLOOR_C)
     subprocess.run([cc, "-std=c99", "-O2", "-fPIC", "-shared", str(src), "-o", str(lib)], check=True)
     so = ctypes.CDLL(str(lib))
-    so.floor_loop.argtypes = [ctypes.POINTER(_Call), ctypes.c_int64, ctypes.c_int64, ctypes.c_double,
-                              ctypes.c_double]
+    so.floor_loop.argtypes = [ctypes.POINTER(_Call), ctypes.c_int64, ctypes.c_int64, ctypes.c_double, ctypes.c_double]
     so.floor_loop.restype = ctypes.c_int64
     return so
 
@@ -198,11 +216,19 @@ def floor_calls(plan):
     calls, keep = [], []
 
     def call(kind, slave, fn, vr=None, n=0, buf=None, stride=0):
-        calls.append((kind, slave.fmu.address(fn), slave.fmu.handle,
-                      ctypes.cast(vr, ctypes.c_void_p).value if vr is not None else None, n,
-                      buf if isinstance(buf, int) or buf is None else ctypes.cast(buf, ctypes.c_void_p).value,
-                      stride))
-    for i in range(len(plan.slaves)):                 # links read at the start of the step
+        calls.append(
+            (
+                kind,
+                slave.fmu.address(fn),
+                slave.fmu.handle,
+                ctypes.cast(vr, ctypes.c_void_p).value if vr is not None else None,
+                n,
+                buf if isinstance(buf, int) or buf is None else ctypes.cast(buf, ctypes.c_void_p).value,
+                stride,
+            )
+        )
+
+    for i in range(len(plan.slaves)):  # links read at the start of the step
         for j in plan.pre[i]:
             lk = plan.links[j]
             call(0, plan.slaves[lk.sender], "fmi2GetReal", lk.src_vr, lk.n, lk.ring)
@@ -216,8 +242,15 @@ def floor_calls(plan):
             call(0, plan.slaves[i], "fmi2GetReal", lk.src_vr, lk.n, lk.ring)
     base, cols = plan.data.ctypes.data, plan.data.shape[1]
     for rec in plan.records:
-        call(0, plan.slaves[rec.fmu], "fmi2GetReal", rec.vr_c, len(rec.vr),
-             base + plan.data.itemsize * (cols + rec.col), cols)       # row k+1 after step k
+        call(
+            0,
+            plan.slaves[rec.fmu],
+            "fmi2GetReal",
+            rec.vr_c,
+            len(rec.vr),
+            base + plan.data.itemsize * (cols + rec.col),
+            cols,
+        )  # row k+1 after step k
     arr = (_Call * len(calls))(*[_Call(*c) for c in calls])
     keep.append(arr)
     return arr, keep
@@ -262,8 +295,9 @@ def peer_loops_alone(tmp, dist, stop, step, repeat):
                     rc = so.floor_loop(calls, len(calls), n, float(plan.grid[0]), step)
                     dt = time.perf_counter() - t0
                     if rc:
-                        raise RuntimeError(f"C floor: call {(rc - 1) % len(calls)} of step "
-                                           f"{(rc - 1) // len(calls)} failed")
+                        raise RuntimeError(
+                            f"C floor: call {(rc - 1) % len(calls)} of step {(rc - 1) // len(calls)} failed"
+                        )
                 else:
                     p = plan.c_plan()
                     t0 = time.perf_counter()
@@ -275,8 +309,10 @@ def peer_loops_alone(tmp, dist, stop, step, repeat):
             finally:
                 for sl in slaves.values():
                     sl.close()
-    return {row: {"total_s": b, "per_step_s": b / n, "wall_per_step_s": b / n, "calls": len(calls)}
-            for row, b in best.items()}
+    return {
+        row: {"total_s": b, "per_step_s": b / n, "wall_per_step_s": b / n, "calls": len(calls)}
+        for row, b in best.items()
+    }
 
 
 def peer_libcosim(tmp, dist, stop, step, repeat, names):
@@ -285,8 +321,13 @@ def peer_libcosim(tmp, dist, stop, step, repeat, names):
     a_long = ssp.export_ssp(sc_long, tmp / "long.ssp")
     a_short = ssp.export_ssp(sc_short, tmp / "short.ssp")
     n, m = round(stop / step), round(SHORT / step)
-    return marginal(lambda: ssp.run_ssp_libcosim(a_long, step, stop, names),
-                    lambda: ssp.run_ssp_libcosim(a_short, step, SHORT, names), n, m, repeat)
+    return marginal(
+        lambda: ssp.run_ssp_libcosim(a_long, step, stop, names),
+        lambda: ssp.run_ssp_libcosim(a_short, step, SHORT, names),
+        n,
+        m,
+        repeat,
+    )
 
 
 def peer_ecos(tmp, dist, stop, step, repeat, names):
@@ -309,8 +350,9 @@ def peer_ecos(tmp, dist, stop, step, repeat, names):
             sim.terminate()
         finally:
             sim.free()
+
     out = marginal(lambda: run(a_long, n, "long"), lambda: run(a_short, m, "short"), n, m, repeat)
-    out["result"] = ssp.run_ssp_ecos(a_long, step, stop, names)      # sampled exactly, for the check
+    out["result"] = ssp.run_ssp_ecos(a_long, step, stop, names)  # sampled exactly, for the check
     return out
 
 
@@ -327,21 +369,31 @@ def peer_fmpy(plant_fmu, V, zeta_beta, res, stop, step, repeat):
     n, m = round(stop / step), round(SHORT / step)
 
     def run(t_end):
-        return simulate_fmu(str(plant_fmu), validate=False, start_time=0.0, stop_time=t_end,
-                            step_size=step, output_interval=step, fmi_type="CoSimulation",
-                            start_values={"V": V, "zeta_beta": zeta_beta}, input=table,
-                            output=["h", "alpha", "beta"])
+        return simulate_fmu(
+            str(plant_fmu),
+            validate=False,
+            start_time=0.0,
+            stop_time=t_end,
+            step_size=step,
+            output_interval=step,
+            fmi_type="CoSimulation",
+            start_values={"V": V, "zeta_beta": zeta_beta},
+            input=table,
+            output=["h", "alpha", "beta"],
+        )
+
     return marginal(lambda: run(stop), lambda: run(SHORT), n, m, repeat)
 
 
 def closed_loop_matrices(sc: scenario.Scenario, step: float):
     """(Phi_cl, gamma_f, C, K) of the sampled closed loop x+ = Phi_cl x + gamma_f f_b."""
-    p = model.parameters(sc.fmus["plant"].parameters)   # defaults + what the scenario sets
+    p = model.parameters(sc.fmus["plant"].parameters)  # defaults + what the scenario sets
     plant = model.state_space(p)
     Phi, G0, _ = model.discretize(plant.A, plant.B, step)
     ctrl = sc.fmus["ctrl"].parameters
-    design = control.lqr_design(p, q_disp=ctrl["q_disp"], q_vel=ctrl.get("q_vel", 0.0),
-                                q_lag=ctrl.get("q_lag", 0.0), r_u=ctrl["r_u"])
+    design = control.lqr_design(
+        p, q_disp=ctrl["q_disp"], q_vel=ctrl.get("q_vel", 0.0), q_lag=ctrl.get("q_lag", 0.0), r_u=ctrl["r_u"]
+    )
     # The FMU applies u = -K10 x10 with x10 = paper_state_matrix(p) x (the plant's x[1..10]).
     K = design.K10 @ model.paper_state_matrix(p)
     return Phi - np.outer(G0[:, 0], K), G0[:, 2].copy(), plant, K
@@ -362,6 +414,7 @@ def peer_numpy(sc, stop, step, repeat):
             x = Phi_cl @ x + g_f * f[k]
             X[k + 1] = x
         return X
+
     out = marginal(lambda: run(n), lambda: run(m), n, m, repeat)
     out["K"] = K
     return out
@@ -422,8 +475,9 @@ def main(argv=None) -> int:
         rows = {}
         rows["ours (Gauss-Seidel)"] = gs = peer_master(tmp, dist, stop, step, "gauss-seidel", args.repeat)
         rows["ours (Jacobi)"] = jac = peer_master(tmp, dist, stop, step, "jacobi", args.repeat)
-        rows["ours (GS, Python loop)"] = gs_py = peer_master(tmp, dist, stop, step, "gauss-seidel",
-                                                             args.repeat, loop="python")
+        rows["ours (GS, Python loop)"] = gs_py = peer_master(
+            tmp, dist, stop, step, "gauss-seidel", args.repeat, loop="python"
+        )
         rows["ours, plant alone"] = peer_master(tmp, dist, stop, step, "plant-alone", args.repeat)
         alone = peer_loops_alone(tmp, dist, stop, step, args.repeat)
         rows["ours (GS), loop alone"] = ours_alone = alone["ours (GS), loop alone"]
@@ -436,7 +490,8 @@ def main(argv=None) -> int:
         sc = load(tmp, dist, stop, step, "gauss-seidel")
         p = sc.fmus["plant"].parameters
         rows["fmpy simulate_fmu (plant + table)"] = fm = peer_fmpy(
-            fmus["WingFlap"], p["V"], p["zeta_beta"], gs["result"], stop, step, args.repeat)
+            fmus["WingFlap"], p["V"], p["zeta_beta"], gs["result"], stop, step, args.repeat
+        )
         rows["numpy loop (monolithic)"] = npl = peer_numpy(sc, stop, step, args.repeat)
         bench = peer_c_host(fmus["WingFlap"], tmp, args.c_steps)
 
@@ -448,8 +503,11 @@ def main(argv=None) -> int:
         # ecos samples an input-dependent signal after setting the new inputs (tests/test_ssp.py):
         # compare the states, which it samples as we do
         states = [j for j, nm in enumerate(names) if nm in ("plant.h", "plant.alpha", "plant.beta")]
-        ec_err = (np.max(np.abs(ec["result"][:, 1:][:, states] - j_ref[:, states])
-                         / np.max(np.abs(j_ref[:, states]), axis=0)) if ec is not None else float("nan"))
+        ec_err = (
+            np.max(np.abs(ec["result"][:, 1:][:, states] - j_ref[:, states]) / np.max(np.abs(j_ref[:, states]), axis=0))
+            if ec is not None
+            else float("nan")
+        )
         ia = gs["result"].names.index("plant.alpha")
         X = npl["result"]
         alpha_np = X[:, model.STATE_NAMES.index("alpha")]
@@ -460,17 +518,22 @@ def main(argv=None) -> int:
             profile_master(sc, tmp / "profile.html")
 
     ours = gs["per_step_s"]
-    print(f"Closed loop plant + LQR + blast (native FMUs), V = 1.02 V_F, {stop:g} s at {step:g} s "
-          f"({n} macro steps)")
-    print(f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-          f"{platform.system()} {platform.release()}, load average {os.getloadavg()[0]:.2f} at the end")
-    print(f"best of {args.repeat}; per step = marginal cost (long run minus a {SHORT:g} s run), but for "
-          f"the two 'loop alone' rows: the whole {n}-step loop timed by itself on initialised FMUs "
-          f"({floor['calls']} FMI calls per step)\n")
+    print(f"Closed loop plant + LQR + blast (native FMUs), V = 1.02 V_F, {stop:g} s at {step:g} s ({n} macro steps)")
+    print(
+        f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"{platform.system()} {platform.release()}, load average {os.getloadavg()[0]:.2f} at the end"
+    )
+    print(
+        f"best of {args.repeat}; per step = marginal cost (long run minus a {SHORT:g} s run), but for "
+        f"the two 'loop alone' rows: the whole {n}-step loop timed by itself on initialised FMUs "
+        f"({floor['calls']} FMI calls per step)\n"
+    )
     print(f"{'peer':<36} {'total s':>9} {'us/step':>9} {'wall us/step':>13} {'x ours':>8}")
     for name, r in rows.items():
-        print(f"{name:<36} {r['total_s']:9.3f} {r['per_step_s'] * 1e6:9.3f} "
-              f"{r['wall_per_step_s'] * 1e6:13.3f} {r['per_step_s'] / ours:8.3f}")
+        print(
+            f"{name:<36} {r['total_s']:9.3f} {r['per_step_s'] * 1e6:9.3f} "
+            f"{r['wall_per_step_s'] * 1e6:13.3f} {r['per_step_s'] / ours:8.3f}"
+        )
     c_ns = bench.get("doStep_ns", float("nan"))
     print(f"{'C host: plant fmi2DoStep only':<36} {'':>9} {c_ns / 1e3:9.3f} {'':>13} {c_ns * 1e-9 / ours:8.4f}")
     c_io = bench.get("doStep_getAllOutputs_ns", float("nan"))
@@ -482,14 +545,18 @@ def main(argv=None) -> int:
     print("ours, compiled vs Python loop: bit-identical")
     lc_x, np_x = lc["per_step_s"] / ours, npl["per_step_s"] / ours
     if ec is not None:
-        print(f"ecos per step: {ec['per_step_s'] / ours:.1f}x ours (Gauss-Seidel), "
-              f"{ec['per_step_s'] / jac['per_step_s']:.1f}x ours (Jacobi), "
-              f"{ec['per_step_s'] / lc['per_step_s']:.2f}x libcosim, in this run")
-    fl_x = ours_alone["per_step_s"] / floor["per_step_s"]      # the same measurement on both sides
-    print(f"\ntargets: ours >= 50x faster than libcosim: {'met' if lc_x >= 50 else 'MISSED'} ({lc_x:.1f}x); "
-          f"ours faster than the numpy loop: {'met' if np_x > 1 else 'MISSED'} ({np_x:.2f}x); "
-          f"ours within 3x of the C floor: {'met' if fl_x <= 3 else 'MISSED'} ({fl_x:.2f}x loop alone vs "
-          f"floor; marginal vs floor {ours / floor['per_step_s']:.2f}x)")
+        print(
+            f"ecos per step: {ec['per_step_s'] / ours:.1f}x ours (Gauss-Seidel), "
+            f"{ec['per_step_s'] / jac['per_step_s']:.1f}x ours (Jacobi), "
+            f"{ec['per_step_s'] / lc['per_step_s']:.2f}x libcosim, in this run"
+        )
+    fl_x = ours_alone["per_step_s"] / floor["per_step_s"]  # the same measurement on both sides
+    print(
+        f"\ntargets: ours >= 50x faster than libcosim: {'met' if lc_x >= 50 else 'MISSED'} ({lc_x:.1f}x); "
+        f"ours faster than the numpy loop: {'met' if np_x > 1 else 'MISSED'} ({np_x:.2f}x); "
+        f"ours within 3x of the C floor: {'met' if fl_x <= 3 else 'MISSED'} ({fl_x:.2f}x loop alone vs "
+        f"floor; marginal vs floor {ours / floor['per_step_s']:.2f}x)"
+    )
     return 0
 
 

@@ -7,6 +7,7 @@ Prints numbers (not a test). Usage:  python benchmarks/bench_plant.py [--steps N
   whose size changes every time (cache miss: one 16 x 16 matrix exponential).
 - fmpy FMU2Slave.doStep (ctypes): the same fixed-size stepping.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -18,14 +19,13 @@ from pathlib import Path
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from wingflap.fmus import native as build_native
 from wingflap.fmi import host as harness
+from wingflap.fmus import native as build_native
 
 
 def bench_fmpy(unzipdir: Path, steps: int, h: float = 1e-3) -> dict:
     md = read_model_description(str(unzipdir))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir), modelIdentifier="WingFlap",
-                    instanceName="bench")
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir), modelIdentifier="WingFlap", instanceName="bench")
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()

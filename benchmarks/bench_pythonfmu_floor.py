@@ -6,6 +6,7 @@ our Python), and the C plant (ctypes + C: the host's own floor).
 Usage: python bench_pythonfmu_floor.py [--calls 20000] [--repeat 5]
 Prints microseconds per call, best of --repeat loops of --calls calls.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -15,7 +16,7 @@ import textwrap
 import time
 from pathlib import Path
 
-TRIVIAL = textwrap.dedent('''
+TRIVIAL = textwrap.dedent("""
     from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 
     class Trivial(Fmi2Slave):
@@ -29,16 +30,21 @@ TRIVIAL = textwrap.dedent('''
 
         def do_step(self, current_time, step_size):
             return True
-''')
+""")
 
 
 def open_fmu(path: Path, params=None):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
+
     md = read_model_description(str(path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=path.stem)
+    s = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=extract(str(path)),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName=path.stem,
+    )
     s.instantiate()
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
@@ -70,10 +76,12 @@ def measure(s, vr, ins, out, calls, repeat, step=True):
         rows[f"fmi2SetReal, {n} values"] = per_call(lambda: f["fmi2SetReal"](c, vin, n, buf), calls, repeat)
     vo, bo = (U * 1)(vr[out]), (D * 1)()
     rows[f"fmi2GetReal, 1 value ({out})"] = per_call(lambda: f["fmi2GetReal"](c, vo, 1, bo), calls, repeat)
-    if n:   # what a Gauss-Seidel master does per step for a feedthrough controller
+    if n:  # what a Gauss-Seidel master does per step for a feedthrough controller
+
         def set_get():
             f["fmi2SetReal"](c, vin, n, buf)
             f["fmi2GetReal"](c, vo, 1, bo)
+
         rows[f"fmi2SetReal({n}) + fmi2GetReal({out})"] = per_call(set_get, calls, repeat)
     if step:
         t = [0.0]
@@ -81,6 +89,7 @@ def measure(s, vr, ins, out, calls, repeat, step=True):
         def do_step():
             f["fmi2DoStep"](c, t[0], 1e-6, 1)
             t[0] += 1e-6
+
         rows["fmi2DoStep"] = per_call(do_step, calls, repeat)
     return rows
 
@@ -93,6 +102,7 @@ def main(argv=None) -> int:
     from pythonfmu import FmuBuilder
 
     from wingflap.fmus import build
+
     with tempfile.TemporaryDirectory() as td:
         td = Path(td)
         (td / "trivial.py").write_text(TRIVIAL)

@@ -19,6 +19,7 @@ user); the Dask cluster is started once, its first sweep (cold workers) and a se
 
 Usage: python benchmarks/bench_sweep.py [--runs 2000] [--stop 0.5] [--workers N]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,19 +36,23 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 
 from bench_peers import cpu_model  # noqa: E402
-from wingflap.cosim import scenario, sweep
+
+from wingflap.cosim import scenario, sweep  # noqa: E402
 
 
 def sweep_toml(stop: float, runs: int) -> str:
     """bench_peers.py's closed loop, swept over V."""
     from bench_peers import scenario_toml
-    return scenario_toml(stop, 0.001, "gauss-seidel", name="bench_sweep",
-                         speeds=f'from = "0.8 V_F"\nto = "1.1 V_F"\nnum = {runs}')
+
+    return scenario_toml(
+        stop, 0.001, "gauss-seidel", name="bench_sweep", speeds=f'from = "0.8 V_F"\nto = "1.1 V_F"\nnum = {runs}'
+    )
 
 
 def _runs_timed(variants) -> float:
     """Seconds this process takes to run the variants one after another."""
     from wingflap.cosim import master
+
     t0 = time.perf_counter()
     for v in variants:
         master.run(v)
@@ -61,8 +66,9 @@ def machine_ceiling(variants, workers: int) -> tuple[float, float, float]:
     ceiling of any parallel sweep of these runs here (a shared or throttled
     virtual machine gives less than its core count)."""
     from multiprocessing import get_context
+
     with get_context("spawn").Pool(workers) as pool:
-        pool.map(_runs_timed, [variants[:1]] * workers, chunksize=1)        # warm every worker
+        pool.map(_runs_timed, [variants[:1]] * workers, chunksize=1)  # warm every worker
         alone = pool.apply(_runs_timed, (variants,))
         together = max(pool.map(_runs_timed, [variants] * workers, chunksize=1))
     return alone / together, alone, together
@@ -78,6 +84,7 @@ def digest_runs(variants, **kw):
     """Run the variants through run_variants keeping only a digest per run; the client's
     RSS (MiB) at every 10 % of the arrivals. -> (wall s, {index: digest}, [(done, MiB)], elapsed)"""
     import hashlib
+
     digests, rss, inside = {}, [(0, rss_mib())], []
     step = max(1, len(variants) // 10)
 
@@ -86,6 +93,7 @@ def digest_runs(variants, **kw):
         inside.append(res.elapsed_s)
         if len(digests) % step == 0:
             rss.append((len(digests), rss_mib()))
+
     t0 = time.perf_counter()
     sweep.run_variants(variants, on_result=arrived, keep=False, **kw)
     return time.perf_counter() - t0, digests, rss, inside
@@ -98,12 +106,14 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args(argv)
     from distributed import Client, LocalCluster
+
     from wingflap.cosim.batches import MAX_BATCH
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         dist = tmp / "dist"
         from wingflap.fmus import native as build_native
+
         build_native.ensure_built(dist, models=["WingFlap", "LQR", "Disturbance"])
         path = tmp / "sweep.toml"
         path.write_text(sweep_toml(args.stop, args.runs).replace("[sweep]", "[sweep]\nmax_runs = 1000000"))
@@ -111,20 +121,31 @@ def main(argv=None) -> int:
         variants = sc.variants()
         load0 = os.getloadavg()[0]
         per = max(1, min(len(variants), 400) // args.workers)
-        ceilings = [machine_ceiling(variants[:per], args.workers)]    # before and after the ways:
-        ways = {}                                                   # other load drifts meanwhile
+        ceilings = [machine_ceiling(variants[:per], args.workers)]  # before and after the ways:
+        ways = {}  # other load drifts meanwhile
         ways["serial (1 process)"] = (1, *digest_runs(variants, workers=1, desc="serial"), os.getloadavg()[0])
-        ways[f"local processes ({args.workers})"] = (args.workers, *digest_runs(
-            variants, workers=args.workers, desc="processes"), os.getloadavg()[0])
-        t_start, cluster = timed(lambda: LocalCluster(n_workers=args.workers, threads_per_worker=1,
-                                                      processes=True, host="127.0.0.1",
-                                                      dashboard_address=None))
+        ways[f"local processes ({args.workers})"] = (
+            args.workers,
+            *digest_runs(variants, workers=args.workers, desc="processes"),
+            os.getloadavg()[0],
+        )
+        t_start, cluster = timed(
+            lambda: LocalCluster(
+                n_workers=args.workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+            )
+        )
         client = Client(cluster)
         try:
-            ways["dask, first sweep on new workers"] = (args.workers, *digest_runs(
-                variants, scheduler=client, desc="dask, cold"), os.getloadavg()[0])
-            ways[f"dask LocalCluster ({args.workers} workers)"] = (args.workers, *digest_runs(
-                variants, scheduler=client, desc="dask"), os.getloadavg()[0])
+            ways["dask, first sweep on new workers"] = (
+                args.workers,
+                *digest_runs(variants, scheduler=client, desc="dask, cold"),
+                os.getloadavg()[0],
+            )
+            ways[f"dask LocalCluster ({args.workers} workers)"] = (
+                args.workers,
+                *digest_runs(variants, scheduler=client, desc="dask"),
+                os.getloadavg()[0],
+            )
         finally:
             client.close()
             cluster.close()
@@ -134,27 +155,41 @@ def main(argv=None) -> int:
     serial = ways["serial (1 process)"]
     identical = all(w[2] == serial[2] for w in ways.values())
     t_serial = serial[1]
-    print(f"Sweep of {args.runs} speeds (0.8 .. 1.1 V_F), plant + LQR + blast, {args.stop:g} s at 1 ms "
-          f"({round(args.stop / 1e-3)} steps per run), batches of at most {MAX_BATCH} runs")
-    print(f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
-          f"load average before: {load0:.2f}")
-    print(f"scenario load (V_F, {args.runs} variants resolved): {t_load:.2f} s; "
-          f"LocalCluster start: {t_start:.2f} s (not in the dask times)")
-    print(f"machine ceiling: {args.workers} warm processes each running the same {per} runs at once take "
-          f"{ceiling[2]:.2f} s, one alone {ceiling[1]:.2f} s: {ceiling[0]:.0%} of linear (the mean of before "
-          f"the ways, {ceilings[0][0]:.0%}, and after them, {ceilings[1][0]:.0%})\n")
-    print(f"{'way':<34} {'wall s':>8} {'speedup':>8} {'efficiency':>11} {'of ceiling':>11} {'runs/s/core':>12} "
-          f"{'run s':>7} {'load avg':>9}")
+    print(
+        f"Sweep of {args.runs} speeds (0.8 .. 1.1 V_F), plant + LQR + blast, {args.stop:g} s at 1 ms "
+        f"({round(args.stop / 1e-3)} steps per run), batches of at most {MAX_BATCH} runs"
+    )
+    print(
+        f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+        f"load average before: {load0:.2f}"
+    )
+    print(
+        f"scenario load (V_F, {args.runs} variants resolved): {t_load:.2f} s; "
+        f"LocalCluster start: {t_start:.2f} s (not in the dask times)"
+    )
+    print(
+        f"machine ceiling: {args.workers} warm processes each running the same {per} runs at once take "
+        f"{ceiling[2]:.2f} s, one alone {ceiling[1]:.2f} s: {ceiling[0]:.0%} of linear (the mean of before "
+        f"the ways, {ceilings[0][0]:.0%}, and after them, {ceilings[1][0]:.0%})\n"
+    )
+    print(
+        f"{'way':<34} {'wall s':>8} {'speedup':>8} {'efficiency':>11} {'of ceiling':>11} {'runs/s/core':>12} "
+        f"{'run s':>7} {'load avg':>9}"
+    )
     frac = {}
-    ceiling_rate = args.workers * per / ceiling[2]      # runs/s of warm processes, no dispatch
+    ceiling_rate = args.workers * per / ceiling[2]  # runs/s of warm processes, no dispatch
     for name, (workers, t, _d, _rss, inside, la) in ways.items():
         speedup = t_serial / t
         frac[name] = (args.runs / t) / (ceiling_rate if workers > 1 else per / ceiling[1])
-        print(f"{name:<34} {t:8.2f} {speedup:8.2f} {speedup / workers:10.0%} {frac[name]:10.0%} "
-              f"{args.runs / t / workers:12.1f} {np.mean(inside):7.4f} {la:9.2f}")
-    print("of ceiling: runs/s over those of the warm processes running at once with no dispatch "
-          "(serial: over one warm process alone)\nrun s: mean time of one run measured inside its process "
-          "(grows when cores are contended)")
+        print(
+            f"{name:<34} {t:8.2f} {speedup:8.2f} {speedup / workers:10.0%} {frac[name]:10.0%} "
+            f"{args.runs / t / workers:12.1f} {np.mean(inside):7.4f} {la:9.2f}"
+        )
+    print(
+        "of ceiling: runs/s over those of the warm processes running at once with no dispatch "
+        "(serial: over one warm process alone)\nrun s: mean time of one run measured inside its process "
+        "(grows when cores are contended)"
+    )
     print(f"\nserial, processes and dask results identical (sha256 of every run's data): {identical}")
     print("client RSS (MiB) at every 10 % of the runs:")
     for name, (_w, _t, _d, rss, _i, _la) in ways.items():
@@ -162,10 +197,12 @@ def main(argv=None) -> int:
     p_key = f"local processes ({args.workers})"
     d_key = f"dask LocalCluster ({args.workers} workers)"
     ok = frac[p_key] >= 0.9 and frac[d_key] >= 0.9
-    print(f"targets (>= 90 % of the machine's ceiling): processes {frac[p_key]:.0%} "
-          f"{'met' if frac[p_key] >= 0.9 else 'MISSED'}, dask {frac[d_key]:.0%} "
-          f"{'met' if frac[d_key] >= 0.9 else 'MISSED'} (dask's first sweep on new workers "
-          f"{frac['dask, first sweep on new workers']:.0%})")
+    print(
+        f"targets (>= 90 % of the machine's ceiling): processes {frac[p_key]:.0%} "
+        f"{'met' if frac[p_key] >= 0.9 else 'MISSED'}, dask {frac[d_key]:.0%} "
+        f"{'met' if frac[d_key] >= 0.9 else 'MISSED'} (dask's first sweep on new workers "
+        f"{frac['dask, first sweep on new workers']:.0%})"
+    )
     return 0 if identical and ok else 1
 
 

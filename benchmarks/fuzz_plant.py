@@ -6,10 +6,11 @@ Builds dist/<model>.fmu if needed (default the plant; any native model),
 compiles tests/fuzz/fuzz_fmu.c with the sources the FMU carries (clang -O1,
 -fsanitize=fuzzer,address,undefined), seeds a corpus (kept in --corpus,
 default ~/.cache/wingflap/fuzz-corpus/<model>, so that later runs start where
-this one stopped) and prints executions per second, coverage and corpus size.  Exit status: libFuzzer's (non-zero: a crash, leak or timeout
-was found; the reproducer is written as crash-*/leak-*/timeout-* in the
-corpus folder's parent).
+this one stopped) and prints executions per second, coverage and corpus size.
+Exit status: libFuzzer's (non-zero: a crash, leak or timeout was found; the reproducer
+is written as crash-*/leak-*/timeout-* in the corpus folder's parent).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,8 +34,12 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=1, help="parallel fuzzing processes (default 1)")
     ap.add_argument("--model", default="WingFlap", help="native model to fuzz (default WingFlap)")
     ap.add_argument("--fmu", type=Path, default=None, help="its FMU (default: build dist/<model>.fmu)")
-    ap.add_argument("--corpus", type=Path, default=None,
-                    help="corpus folder, kept between runs (default ~/.cache/wingflap/fuzz-corpus/<model>)")
+    ap.add_argument(
+        "--corpus",
+        type=Path,
+        default=None,
+        help="corpus folder, kept between runs (default ~/.cache/wingflap/fuzz-corpus/<model>)",
+    )
     args = ap.parse_args(argv)
     if args.corpus is None:
         args.corpus = Path.home() / ".cache" / "wingflap" / "fuzz-corpus" / args.model
@@ -45,9 +50,11 @@ def main(argv=None) -> int:
     if fmu is None:
         from wingflap.fmus import native as build_native
         from wingflap.paths import dist_dir
+
         if args.model not in build_native.available_models():
-            print(f"no native model {args.model!r} (have {', '.join(build_native.available_models())})",
-                  file=sys.stderr)
+            print(
+                f"no native model {args.model!r} (have {', '.join(build_native.available_models())})", file=sys.stderr
+            )
             return 2
         fmu = build_native.ensure_built(dist_dir(), models=[args.model])[args.model]
     work = Path(tempfile.mkdtemp(prefix=f"fuzz-{args.model}-"))
@@ -57,8 +64,15 @@ def main(argv=None) -> int:
     args.corpus.mkdir(parents=True, exist_ok=True)
     fuzzbuild.seed_corpus(fmu, args.corpus)
     n0 = len(list(args.corpus.iterdir()))
-    cmd = [str(target), f"-max_total_time={args.seconds}", "-timeout=5", "-rss_limit_mb=2048",
-           "-print_final_stats=1", f"-artifact_prefix={args.corpus.parent}/", str(args.corpus)]
+    cmd = [
+        str(target),
+        f"-max_total_time={args.seconds}",
+        "-timeout=5",
+        "-rss_limit_mb=2048",
+        "-print_final_stats=1",
+        f"-artifact_prefix={args.corpus.parent}/",
+        str(args.corpus),
+    ]
     if args.jobs > 1:
         cmd[1:1] = [f"-jobs={args.jobs}", f"-workers={args.jobs}"]
     p = subprocess.run(cmd, capture_output=True, text=True, cwd=work)

@@ -9,6 +9,7 @@ w_G_dot are the right derivatives, what a master needs for first-order hold.
 The parameters are checked once per change (fmu_common: prepare), the four values
 computed with scalar math (wingflap.physics.loads.load_function) once per time point.
 """
+
 from fmu_common import STEP, WingflapSlave
 
 from wingflap.physics import loads
@@ -21,14 +22,15 @@ class Disturbance(WingflapSlave):
         super().__init__(**kwargs)
         self.time = 0.0
         self.declare("Disturbance")
-        self.at = None     # the load as a function of time, built by prepare()
+        self.at = None  # the load as a function of time, built by prepare()
 
     def prepare(self):
         """Check the parameters and build the scalar load function, once per change."""
         v = self.values
         try:
-            self.at = loads.load_function(v["kind"], P_m=v["P_m"], t_p=v["t_p"], r=v["r"],
-                                          w_0=v["w_0"], L_g=v["L_g"], V=v["V"], t_0=v["t_0"])
+            self.at = loads.load_function(
+                v["kind"], P_m=v["P_m"], t_p=v["t_p"], r=v["r"], w_0=v["w_0"], L_g=v["L_g"], V=v["V"], t_0=v["t_0"]
+            )
         except ValueError as e:
             self.fail(str(e))
 
@@ -37,12 +39,12 @@ class Disturbance(WingflapSlave):
         return self.at(self.time)
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        super().setup_experiment(start_time, stop_time, tolerance)   # the state guard
+        super().setup_experiment(start_time, stop_time, tolerance)  # the state guard
         self.time = float(start_time)
         self._out = None
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if self.fmi_state is not STEP:     # the state guard's one test per step
+        if self.fmi_state is not STEP:  # the state guard's one test per step
             self.refuse_step()
         # Outputs are functions of time: after the step they are the values at t + h.
         self.time = float(current_time) + float(step_size)

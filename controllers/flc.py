@@ -6,6 +6,7 @@ u = -sc3 z (wingflap.physics.control.flc_inference), |u| <= sc3. Interface:
 fmu_src/FLC/model.toml. The controller object (checked scalings) is built once
 per change of a scaling (fmu_common).
 """
+
 from fmu_common import WingflapSlave
 
 from wingflap.physics import control

@@ -46,6 +46,7 @@ tables are empty in the states where those calls are forbidden (no Real is
 readable before fmi2EnterInitializationMode, no input settable after
 fmi2Terminate), so such calls fall through to the slow path, which refuses them.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -69,8 +70,7 @@ STEP = "stepComplete"
 TERMINATED = "terminated"
 # States in which a parameter may be set (FMI 2.0 2.2.7: fixed until the end of
 # initialisation, tunable also between steps; nothing after fmi2Terminate).
-SETTABLE = {"fixed": (INSTANTIATED, INITIALIZATION),
-            "tunable": (INSTANTIATED, INITIALIZATION, STEP)}
+SETTABLE = {"fixed": (INSTANTIATED, INITIALIZATION), "tunable": (INSTANTIATED, INITIALIZATION, STEP)}
 
 
 class FmuError(ValueError):
@@ -94,7 +94,7 @@ def _keep_alive_after_fatal(slave, exc: BaseException):
         return
     try:
         exc._wingflap_refs_kept = True
-    except AttributeError:   # exceptions without a __dict__: count them anyway
+    except AttributeError:  # exceptions without a __dict__: count them anyway
         pass
     incref = ctypes.pythonapi.Py_IncRef
     incref.argtypes = [ctypes.py_object]
@@ -126,21 +126,21 @@ class WingflapSlave(Fmi2Slave):
         self.default_experiment = DEFAULT_EXPERIMENT
         self.values: dict = {}
         self.parameter_names: list = []
-        self.starts: dict = {}           # parameter -> start value
-        self.calculated: dict = {}       # calculated parameter -> value, set by prepare()
-        self.units: dict = {}            # variable -> SI unit (units.toml name), for to_xml
-        self.depends: dict = {}          # output -> names of the inputs it depends on (None: all)
-        self.prepared = False        # prepare() must run before the next outputs()
-        self._out = None             # cached outputs() tuple, None: stale
+        self.starts: dict = {}  # parameter -> start value
+        self.calculated: dict = {}  # calculated parameter -> value, set by prepare()
+        self.units: dict = {}  # variable -> SI unit (units.toml name), for to_xml
+        self.depends: dict = {}  # output -> names of the inputs it depends on (None: all)
+        self.prepared = False  # prepare() must run before the next outputs()
+        self._out = None  # cached outputs() tuple, None: stale
         self._n_out = 0
         self.fmi_state = INSTANTIATED
-        self._inputs: dict = {}      # value reference -> name, every Real input
-        self._getters: dict = {}     # value reference -> getter, every Real
-        self._outputs: dict = {}     # value reference -> name, every output
+        self._inputs: dict = {}  # value reference -> name, every Real input
+        self._getters: dict = {}  # value reference -> getter, every Real
+        self._outputs: dict = {}  # value reference -> name, every output
         # The fast-path tables: filled only in the states where the call is allowed.
-        self._input_vr = self._inputs   # fmi2SetReal of inputs: not after fmi2Terminate
-        self._real_get: dict = {}       # fmi2GetReal: from fmi2EnterInitializationMode on
-        self._law = None             # guarded(self.outputs), built once
+        self._input_vr = self._inputs  # fmi2SetReal of inputs: not after fmi2Terminate
+        self._real_get: dict = {}  # fmi2GetReal: from fmi2EnterInitializationMode on
+        self._law = None  # guarded(self.outputs), built once
 
     # -- registration from a declaration ------------------------------------
     def declare(self, model: str):
@@ -154,13 +154,16 @@ class WingflapSlave(Fmi2Slave):
         self.description = meta["description"]
         self.version = meta.get("version", VERSION)
         self.default_experiment = DefaultExperiment(
-            start_time=float(meta.get("default_start", 0.0)), stop_time=float(meta.get("default_stop", 10.0)),
-            step_size=float(meta.get("default_step", 1e-3)))
+            start_time=float(meta.get("default_start", 0.0)),
+            stop_time=float(meta.get("default_stop", 10.0)),
+            step_size=float(meta.get("default_step", 1e-3)),
+        )
         inputs = [v.name for v in d.by_causality("input")]
         for v in d.variables:
-            if len(self.vars) != v.value_reference:    # a variable registered before declare()
-                raise RuntimeError(f"{model}: {v.name} would get value reference {len(self.vars)}, "
-                                   f"declared {v.value_reference}")
+            if len(self.vars) != v.value_reference:  # a variable registered before declare()
+                raise RuntimeError(
+                    f"{model}: {v.name} would get value reference {len(self.vars)}, declared {v.value_reference}"
+                )
             if v.type not in ("Real", "Integer"):
                 raise RuntimeError(f"{model}: {v.name}: type {v.type} is not supported")
             tunable = v.variability == "tunable"
@@ -193,9 +196,16 @@ class WingflapSlave(Fmi2Slave):
             self._outputs[var.value_reference] = name
 
     def _real(self, name, start, causality, variability, description, setter, unit=None, initial=None):
-        var = Real(name, start=start, causality=causality, variability=variability,
-                   description=description, initial=initial,
-                   getter=lambda name=name: self.values[name], setter=setter)
+        var = Real(
+            name,
+            start=start,
+            causality=causality,
+            variability=variability,
+            description=description,
+            initial=initial,
+            getter=lambda name=name: self.values[name],
+            setter=setter,
+        )
         self._register(var, name, unit)
         self.values[name] = float(start)
         return var
@@ -206,42 +216,61 @@ class WingflapSlave(Fmi2Slave):
 
         def setter(v):
             if self.fmi_state not in allowed:
-                self.fail(f"{function}({name}) is not allowed in state {self.fmi_state}: "
-                          f"{name} is a {variability} parameter (FMI 2.0 section 2.2.7)")
+                self.fail(
+                    f"{function}({name}) is not allowed in state {self.fmi_state}: "
+                    f"{name} is a {variability} parameter (FMI 2.0 section 2.2.7)"
+                )
             v = cast(v)
             # A real change only: setting the same value again keeps the design.
             if v != self.values[name]:
                 self.values[name] = v
                 self.prepared = False
+
         return setter
 
-    def parameter(self, name: str, start: float, description: str, tunable: bool = False,
-                  unit: str | None = None):
+    def parameter(self, name: str, start: float, description: str, tunable: bool = False, unit: str | None = None):
         """A Real parameter (fixed: settable until initialisation ends; tunable: also
         between steps, which re-runs prepare()). unit: SI, a name of units.toml."""
         var = Fmi2Variability.tunable if tunable else Fmi2Variability.fixed
-        self._real(name, start, Fmi2Causality.parameter, var, description,
-                   self._parameter_setter(name, float, var.name), unit, Fmi2Initial.exact)
+        self._real(
+            name,
+            start,
+            Fmi2Causality.parameter,
+            var,
+            description,
+            self._parameter_setter(name, float, var.name),
+            unit,
+            Fmi2Initial.exact,
+        )
         self.parameter_names.append(name)
         self.starts[name] = float(start)
 
     def integer_parameter(self, name: str, start: int, description: str, tunable: bool = False):
         var = Fmi2Variability.tunable if tunable else Fmi2Variability.fixed
-        self._register(Integer(
-            name, start=int(start), causality=Fmi2Causality.parameter,
-            variability=var, description=description, initial=Fmi2Initial.exact,
-            getter=lambda name=name: self.values[name],
-            setter=self._parameter_setter(name, int, var.name)), name)
+        self._register(
+            Integer(
+                name,
+                start=int(start),
+                causality=Fmi2Causality.parameter,
+                variability=var,
+                description=description,
+                initial=Fmi2Initial.exact,
+                getter=lambda name=name: self.values[name],
+                setter=self._parameter_setter(name, int, var.name),
+            ),
+            name,
+        )
         self.values[name] = int(start)
         self.parameter_names.append(name)
         self.starts[name] = int(start)
 
     def input(self, name: str, description: str, start: float = 0.0, unit: str | None = None):
         """A Real input (continuous), held at its last value between sets."""
+
         def setter(v, name=name):
             self.values[name] = float(v)
-        var = self._real(name, start, Fmi2Causality.input, Fmi2Variability.continuous,
-                         description, setter, unit)
+
+        var = self._real(name, start, Fmi2Causality.input, Fmi2Variability.continuous, description, setter, unit)
         self._inputs[var.value_reference] = name
 
     def output(self, name: str, description: str, unit: str | None = None, depends_on=None):
@@ -262,16 +291,25 @@ class WingflapSlave(Fmi2Slave):
                 out = self._evaluate()
             return out[i]
 
-        self._register(Real(name, causality=Fmi2Causality.output,
-                            variability=Fmi2Variability.continuous, initial=Fmi2Initial.calculated,
-                            description=description, getter=getter), name, unit)
+        self._register(
+            Real(
+                name,
+                causality=Fmi2Causality.output,
+                variability=Fmi2Variability.continuous,
+                initial=Fmi2Initial.calculated,
+                description=description,
+                getter=getter,
+            ),
+            name,
+            unit,
+        )
 
-    def calculated_parameter(self, name: str, description: str, unit: str | None = None,
-                             tunable: bool = True):
+    def calculated_parameter(self, name: str, description: str, unit: str | None = None, tunable: bool = True):
         """A Real calculated parameter (FMI 2.0 causality calculatedParameter): a value
         prepare() computes from the parameters (e.g. a gain) and stores in
         ``self.calculated[name]``; readable from initialisation on. tunable: it changes
         when a tunable parameter does."""
+
         def getter():
             if not self.prepared:
                 self.ensure_prepared()
@@ -281,9 +319,18 @@ class WingflapSlave(Fmi2Slave):
                 self.fail(f"calculated parameter {name}: prepare() did not compute it")
 
         var = Fmi2Variability.tunable if tunable else Fmi2Variability.fixed
-        self._register(Real(name, causality=Fmi2Causality.calculatedParameter, variability=var,
-                            initial=Fmi2Initial.calculated, description=description, getter=getter),
-                       name, unit)
+        self._register(
+            Real(
+                name,
+                causality=Fmi2Causality.calculatedParameter,
+                variability=var,
+                initial=Fmi2Initial.calculated,
+                description=description,
+                getter=getter,
+            ),
+            name,
+            unit,
+        )
 
     # -- the law ----------------------------------------------------------
     def prepare(self):
@@ -295,7 +342,7 @@ class WingflapSlave(Fmi2Slave):
     def ensure_prepared(self):
         if not self.prepared:
             vals = self.values
-            for n in self.parameter_names:     # NaN is never a physical value, used or not
+            for n in self.parameter_names:  # NaN is never a physical value, used or not
                 if vals[n] != vals[n]:
                     self.fail(f"parameter {n} = nan is not finite")
             self.guarded(self.prepare)()
@@ -304,8 +351,10 @@ class WingflapSlave(Fmi2Slave):
     def changed_parameters(self) -> str:
         """'a = 1, b = 2': the parameters set away from their start values (names the
         likely culprit when a design fails for a reason the law cannot pin on one)."""
-        return ", ".join(f"{n} = {self.values[n]!r}" for n in self.parameter_names
-                         if self.values[n] != self.starts[n]) or "all at their start values"
+        return (
+            ", ".join(f"{n} = {self.values[n]!r}" for n in self.parameter_names if self.values[n] != self.starts[n])
+            or "all at their start values"
+        )
 
     def _evaluate(self):
         if not self.prepared:
@@ -318,7 +367,7 @@ class WingflapSlave(Fmi2Slave):
             n = len(out)
         except TypeError:
             n = None
-        if n != self._n_out:   # the subclass's bug, named instead of an IndexError
+        if n != self._n_out:  # the subclass's bug, named instead of an IndexError
             self.fail(f"outputs() must return a tuple of {self._n_out} floats, got {out!r}")
         self._out = out
         return out
@@ -330,23 +379,24 @@ class WingflapSlave(Fmi2Slave):
         vals = self.values
         for vr, value in zip(vrs, values):
             name = inputs.get(vr)
-            if name is None:               # parameter, output, refused input, unknown: slow path
+            if name is None:  # parameter, output, refused input, unknown: slow path
                 self._set_real_slow(vr, value)
             else:
                 vals[name] = float(value)
 
     def _set_real_slow(self, vr, value):
         if vr in self._outputs:
-            self.fail(f"fmi2SetReal({self._outputs[vr]}): an output (initial = calculated) "
-                      "cannot be set (FMI 2.0 section 2.2.7)")
+            self.fail(
+                f"fmi2SetReal({self._outputs[vr]}): an output (initial = calculated) "
+                "cannot be set (FMI 2.0 section 2.2.7)"
+            )
         var = self.vars.get(vr)
         if var is not None and var.causality == Fmi2Causality.calculatedParameter:
-            self.fail(f"fmi2SetReal({var.name}): a calculated parameter cannot be set "
-                      "(FMI 2.0 section 2.2.7)")
-        if vr in self._inputs:             # only here after fmi2Terminate
+            self.fail(f"fmi2SetReal({var.name}): a calculated parameter cannot be set (FMI 2.0 section 2.2.7)")
+        if vr in self._inputs:  # only here after fmi2Terminate
             self.fail(f"fmi2SetReal({self._inputs[vr]}) is not allowed in state {self.fmi_state}")
         self._typed(vr, Real, "fmi2SetReal")
-        self.guarded(super().set_real)([vr], [value])   # the parameter's setter checks the state
+        self.guarded(super().set_real)([vr], [value])  # the parameter's setter checks the state
 
     def set_integer(self, vrs, values):
         self._out = None
@@ -358,11 +408,11 @@ class WingflapSlave(Fmi2Slave):
         getters = self._real_get
         try:
             return [getters[vr]() for vr in vrs]
-        except KeyError:                   # refused state or not a Real: the slow path
+        except KeyError as missing:  # refused state or not a Real: the slow path
             self.require_readable("fmi2GetReal")
             for vr in vrs:
                 self._typed(vr, Real, "fmi2GetReal")
-            raise AssertionError("unreachable: every Real has a getter")
+            raise AssertionError("unreachable: every Real has a getter") from missing
 
     def get_integer(self, vrs):
         self.require_readable("fmi2GetInteger")
@@ -418,22 +468,26 @@ class WingflapSlave(Fmi2Slave):
                 v = self.values[name]
                 typed.set("start", str(v) if typed.tag == "Integer" else repr(float(v)))
         outputs = root.find("ModelStructure/Outputs")
-        for unknown in (outputs if outputs is not None else ()):
+        for unknown in outputs if outputs is not None else ():
             name = svs[int(unknown.get("index")) - 1].get("name")
             deps = self.depends.get(name)
             deps = inputs if deps is None else deps
             for d in deps:
                 if d not in inputs:
-                    raise ValueError(f"output {name!r} is said to depend on {d!r}, which is not an "
-                                     f"input (inputs: {', '.join(inputs) or 'none'})")
+                    raise ValueError(
+                        f"output {name!r} is said to depend on {d!r}, which is not an "
+                        f"input (inputs: {', '.join(inputs) or 'none'})"
+                    )
             unknown.set("dependencies", " ".join(str(i) for i in sorted(index[n] for n in deps)))
         return root
 
     def require_state(self, function: str, *allowed: str):
         """Refuse ``function`` unless the FMU is in one of the ``allowed`` states."""
         if self.fmi_state not in allowed:
-            self.fail(f"{function} is not allowed in state {self.fmi_state} "
-                      f"(allowed in: {', '.join(allowed)}; FMI 2.0 section 4.2.4)")
+            self.fail(
+                f"{function} is not allowed in state {self.fmi_state} "
+                f"(allowed in: {', '.join(allowed)}; FMI 2.0 section 4.2.4)"
+            )
 
     def require_readable(self, function: str):
         self.require_state(function, INITIALIZATION, STEP, TERMINATED)
@@ -454,7 +508,7 @@ class WingflapSlave(Fmi2Slave):
         self.require_state("fmi2ExitInitializationMode", INITIALIZATION)
         self._out = None
         self.prepared = False
-        self.ensure_prepared()             # a refused parameter keeps initializationMode
+        self.ensure_prepared()  # a refused parameter keeps initializationMode
         self.fmi_state = STEP
 
     def do_step(self, current_time: float, step_size: float) -> bool:
@@ -465,7 +519,7 @@ class WingflapSlave(Fmi2Slave):
     def terminate(self):
         self.require_state("fmi2Terminate", STEP)
         self.fmi_state = TERMINATED
-        self._input_vr = {}                # inputs now go to the slow path, which refuses
+        self._input_vr = {}  # inputs now go to the slow path, which refuses
 
     # -- errors -----------------------------------------------------------
     def fail(self, message: str):
@@ -477,6 +531,7 @@ class WingflapSlave(Fmi2Slave):
 
     def guarded(self, fn):
         """fn, with any unexpected exception logged before it aborts the FMI call."""
+
         def call(*args):
             try:
                 return fn(*args)
@@ -490,6 +545,7 @@ class WingflapSlave(Fmi2Slave):
                 err = FmuError(message)
                 _keep_alive_after_fatal(self, err)
                 raise err from e
+
         return call
 
     def require_finite(self, *names):

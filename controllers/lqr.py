@@ -10,17 +10,18 @@ design is redone only after a parameter changed (fmu_common); per step u is a
 math.fsum of ten products (wingflap.physics.control.clipped_command, the same function as
 control.lqr_command).
 """
+
 import math
 import operator
 
 from fmu_common import WingflapSlave
 
-from wingflap.physics import control, model
 from wingflap import declarations as decl
+from wingflap.physics import control, model
 
 PAPER_INPUTS = [f"x[{k}]" for k in range(1, 11)]
-GAINS = [f"K[{k}]" for k in range(1, 11)]            # calculated parameters, K[k] on x[k]
-read_paper_state = operator.itemgetter(*PAPER_INPUTS)   # values -> (x[1], ..., x[10])
+GAINS = [f"K[{k}]" for k in range(1, 11)]  # calculated parameters, K[k] on x[k]
+read_paper_state = operator.itemgetter(*PAPER_INPUTS)  # values -> (x[1], ..., x[10])
 WEIGHTS = ("q_disp", "q_vel", "q_lag", "r_u")
 
 
@@ -41,8 +42,8 @@ class LQR(WingflapSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.declare("LQR")
-        self.K10 = ()          # gain on x[1..10] (Python floats), set by prepare()
-        self.lim = math.inf    # clip level (N.m/m)
+        self.K10 = ()  # gain on x[1..10] (Python floats), set by prepare()
+        self.lim = math.inf  # clip level (N.m/m)
 
     def prepare(self):
         """The CARE design (~1 ms) for the current parameters: once per change."""

@@ -9,6 +9,7 @@ Interface: fmu_src/MBB/model.toml (the native FMU's): outputs u and the switchin
 signal s, the gain K[1..10] as calculated parameters. The design and the parameter
 checks run once per parameter change (fmu_common).
 """
+
 from fmu_common import WingflapSlave
 from lqr import PAPER_INPUTS, plant_parameters, publish_gain, read_paper_state, weights
 
@@ -22,7 +23,7 @@ class MBB(WingflapSlave):
         super().__init__(**kwargs)
         self.declare("MBB")
         self.K10 = ()
-        self.law = (10.0, 10.0, 0)   # (u_max, delta, mode), checked
+        self.law = (10.0, 10.0, 0)  # (u_max, delta, mode), checked
 
     def prepare(self):
         v = self.values

@@ -43,6 +43,7 @@ machine, caching, FMU state, error reporting):
   built-in FMUs (lqr, mbb, ...; LQR, MBB, ...): pythonfmu loads every slave
   module into the host's one Python interpreter, by name.
 """
+
 import math
 
 from fmu_common import WingflapSlave
@@ -57,13 +58,13 @@ class PitchRateDamper(WingflapSlave):
         # The model description's text (pythonfmu writes it into modelDescription.xml).
         self.description = "Pitch-rate feedback u = -k alpha_dot on the flap hinge moment"
         # A tunable parameter: settable between steps too (prepare() then runs again).
-        self.parameter("k", 5.0, "pitch rate gain (N.m/m of hinge moment per rad/s)",
-                       tunable=True, unit="N.m.s/m/rad")
+        self.parameter("k", 5.0, "pitch rate gain (N.m/m of hinge moment per rad/s)", tunable=True, unit="N.m.s/m/rad")
         # The one input, named like the plant output it is connected to.
         self.input("alpha_dot", "pitch rate from the plant (rad/s, nose up)", unit="rad/s")
         # The output feeds through from alpha_dot (u reacts within the step).
-        self.output("u", "flap hinge moment command (N.m/m, trailing edge down)",
-                    unit="N.m/m", depends_on=["alpha_dot"])
+        self.output(
+            "u", "flap hinge moment command (N.m/m, trailing edge down)", unit="N.m/m", depends_on=["alpha_dot"]
+        )
         self.k = 5.0
 
     def prepare(self):

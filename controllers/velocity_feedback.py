@@ -5,6 +5,7 @@ Interface: fmu_src/VelocityFeedback/model.toml (the native FMU's). Inputs are th
 plant outputs of the same names; u feeds through directly. The gains are tunable:
 a change is seen by their setter (fmu_common), and checked once then, not per step.
 """
+
 from fmu_common import WingflapSlave
 
 from wingflap.physics import control

@@ -1,4 +1,5 @@
 """Shared fixtures: every FMU is built once per test session, from the sources."""
+
 from __future__ import annotations
 
 import os
@@ -26,7 +27,7 @@ def dist(tmp_path_factory) -> Path:
 
     reuse = os.environ.get("WINGFLAP_TEST_DIST")
     folder = Path(reuse) if reuse else tmp_path_factory.mktemp("dist")
-    build_all(folder, flavours=("native", "pythonfmu"))   # FMI 3.0: tests/test_fmi3.py builds its own
+    build_all(folder, flavours=("native", "pythonfmu"))  # FMI 3.0: tests/test_fmi3.py builds its own
     return folder
 
 
@@ -44,6 +45,7 @@ def native_fmu(tmp_path_factory):
             folder = Path(reuse) if reuse else tmp_path_factory.mktemp(f"native_{model}")
             built[model] = build_native.ensure_built(folder, models=[model])[model]
         return built[model]
+
     return get
 
 
@@ -68,6 +70,7 @@ def native_dist(tmp_path_factory):
             build_native.ensure_built(folder, models=list(key))
             built[key] = folder
         return built[key]
+
     return get
 
 

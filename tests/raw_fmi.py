@@ -7,6 +7,7 @@ instead of killing pytest).
 ``drive(c, state)`` takes it from instantiated to one of ``STATES``, and
 ``status_of(thunk)`` returns the fmi2Status of a call (fmpy raises on error).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -33,15 +34,25 @@ class RawSlave:
         from ctypes import byref
 
         from fmpy import extract, read_model_description
-        from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
-                               free)
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            calloc,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+            free,
+        )
 
         self.md = read_model_description(fmu_path, validate=False)
         self.name = instance_name
         unz = extract(fmu_path)
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unz,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=unz,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
         self.log = []
 
         def logger(env, name, status, category, message):
@@ -53,6 +64,7 @@ class RawSlave:
         self.cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         if logger_proxy:
             from fmpy.logging import addLoggerProxy
+
             addLoggerProxy(byref(self.cb))
         self.resources = (Path(unz) / "resources").as_uri().encode()
 
@@ -61,8 +73,15 @@ class RawSlave:
 
         from fmpy.fmi2 import fmi2CoSimulation
 
-        c = self.fmu.fmi2Instantiate(self.name.encode(), fmi2CoSimulation, self.md.guid.encode(),
-                                     self.resources, byref(self.cb), 0, int(logging_on))
+        c = self.fmu.fmi2Instantiate(
+            self.name.encode(),
+            fmi2CoSimulation,
+            self.md.guid.encode(),
+            self.resources,
+            byref(self.cb),
+            0,
+            int(logging_on),
+        )
         if not c:
             raise RuntimeError("fmi2Instantiate returned NULL")
         return c

@@ -4,6 +4,7 @@ passes the same FMU without it; it never hangs (a hanging FMU costs one time
 limit); its reports are JUnit XML (valid against the Jenkins schema's
 structure, tests/harness/junit.xsd) and GitHub Actions annotations.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -23,13 +24,26 @@ HAS_VALGRIND = shutil.which("valgrind") is not None
 # what the FMU's binary is run by (the static checks are the model description's)
 RUNS = [c for c in check.CHECKS if c not in ("vdmcheck", "crosscheck")]
 # each defect and the one check that must fail it (and no other)
-CAUGHT = {"EXTRA_SYMBOL": "symbols", "IGNORE_STEP": "stepsize", "IGNORE_START": "starttime",
-          "ACCEPT_CONSTANT": "negative", "ACCEPT_OUTPUT": "negative", "CRASH_NULL": "negative",
-          "LEAK": "memcheck", "USE_AFTER_FREE": "memcheck"}
-SAID = {"EXTRA_SYMBOL": "defect_helper_table_size", "IGNORE_STEP": "ignores communicationStepSize",
-        "IGNORE_START": "fmi2LastSuccessfulTime = 0.03", "ACCEPT_CONSTANT": "on the constant c",
-        "ACCEPT_OUTPUT": "on the output x", "CRASH_NULL": "crashed (signal 11) in: fmi2GetReal on a NULL instance",
-        "LEAK": "definitely lost", "USE_AFTER_FREE": "Invalid read"}
+CAUGHT = {
+    "EXTRA_SYMBOL": "symbols",
+    "IGNORE_STEP": "stepsize",
+    "IGNORE_START": "starttime",
+    "ACCEPT_CONSTANT": "negative",
+    "ACCEPT_OUTPUT": "negative",
+    "CRASH_NULL": "negative",
+    "LEAK": "memcheck",
+    "USE_AFTER_FREE": "memcheck",
+}
+SAID = {
+    "EXTRA_SYMBOL": "defect_helper_table_size",
+    "IGNORE_STEP": "ignores communicationStepSize",
+    "IGNORE_START": "fmi2LastSuccessfulTime = 0.03",
+    "ACCEPT_CONSTANT": "on the constant c",
+    "ACCEPT_OUTPUT": "on the output x",
+    "CRASH_NULL": "crashed (signal 11) in: fmi2GetReal on a NULL instance",
+    "LEAK": "definitely lost",
+    "USE_AFTER_FREE": "Invalid read",
+}
 
 
 @pytest.fixture(scope="session")
@@ -51,11 +65,10 @@ def statuses(report) -> dict:
 def test_the_good_fmu_passes_every_check(defect_dir, tmp_path):
     report = check.check_fmu(fmu(defect_dir, None), workdir=tmp_path, only=RUNS)
     got = statuses(report)
-    bad = {r.check: r.detail for r in report.results
-           if r.status not in ("pass", "not installed", "n/a")}
+    bad = {r.check: r.detail for r in report.results if r.status not in ("pass", "not installed", "n/a")}
     assert not bad, bad
     assert got["symbols"] == got["negative"] == got["stepsize"] == got["starttime"] == got["host"] == "pass"
-    assert got["host[win64]"] == "n/a"          # a Linux binary only
+    assert got["host[win64]"] == "n/a"  # a Linux binary only
     assert "4 forbidden calls refused" in next(r.detail for r in report.results if r.check == "negative")
 
 
@@ -78,7 +91,7 @@ def test_a_hanging_fmu_costs_one_limit_and_says_where(defect_dir, tmp_path):
     assert "after 3 s" in got["host"].detail
     # every later check of the co-simulation interface is skipped because of it,
     # naming it; the file checks before it ran
-    later = RUNS[RUNS.index("host") + 1:]
+    later = RUNS[RUNS.index("host") + 1 :]
     for name in later:
         r = got[name]
         assert r.status in ("skipped", "not installed"), (name, r.status, r.detail)
@@ -95,16 +108,18 @@ def test_every_check_of_the_hanging_fmu_stops_at_its_limit(defect_dir, tmp_path)
         if name == "memcheck" and not HAS_VALGRIND:
             continue
         r = check.check_fmu(fmu(defect_dir, "HANG_DOSTEP"), workdir=tmp_path, only=[name], timeout=2).results[0]
-        if name == "negative":     # the probes make no step: the hang is not met
+        if name == "negative":  # the probes make no step: the hang is not met
             assert r.status == "pass", r.detail
-        elif name == "memcheck":   # on a loaded machine valgrind may still be starting at the limit
-            assert r.status == "fail" and ("no return from fmi2DoStep at t = 0.3 s" in r.detail
-                                           or "did not finish in 2 s (killed)" in r.detail), r.detail
+        elif name == "memcheck":  # on a loaded machine valgrind may still be starting at the limit
+            assert r.status == "fail" and (
+                "no return from fmi2DoStep at t = 0.3 s" in r.detail or "did not finish in 2 s (killed)" in r.detail
+            ), r.detail
         else:
             assert r.status == "fail" and "no return from fmi2DoStep at t = 0.3 s" in r.detail, (name, r.detail)
 
 
 # ------------------------------------------------------------------ reports
+
 
 @pytest.fixture(scope="module")
 def junit_run(defect_dir, tmp_path_factory):
@@ -116,24 +131,25 @@ def junit_run(defect_dir, tmp_path_factory):
 
 def test_junit_xml_is_valid_and_says_what_failed(junit_run):
     from lxml import etree
+
     code, out = junit_run
     assert code == 1
     schema = etree.XMLSchema(etree.parse(str(Path(__file__).parent / "harness" / "junit.xsd")))
     doc = etree.parse(str(out))
     assert schema.validate(doc), schema.error_log
     suites = doc.getroot().findall("testsuite")
-    assert len(suites) == 2                                         # a testsuite per FMU
+    assert len(suites) == 2  # a testsuite per FMU
     good, bad = suites
     assert "Defect.fmu" in good.get("name") and "EXTRA_SYMBOL" in bad.get("name")
     for suite in suites:
         names = [c.get("name") for c in suite.findall("testcase")]
-        assert names == [c for c in check.CHECKS if c != "crosscheck"]   # a testcase per check
+        assert names == [c for c in check.CHECKS if c != "crosscheck"]  # a testcase per check
         assert int(suite.get("tests")) == len(names)
     assert good.get("failures") == "0" and bad.get("failures") == "1"
     failure = bad.find("testcase[@name='symbols']/failure")
     assert failure is not None and "defect_helper_table_size" in failure.text
     # n/a and --skip are skipped, not failures
-    assert good.find("testcase[@name='cosim']/skipped") is None       # ran
+    assert good.find("testcase[@name='cosim']/skipped") is None  # ran
     assert good.find("testcase[@name='vdmcheck']/skipped").get("message").startswith("skipped: --skip")
     assert doc.getroot().get("failures") == "1"
 
@@ -144,8 +160,7 @@ def test_github_annotations_when_in_github_actions(defect_dir, monkeypatch, caps
     assert cli.main([str(bad), "--skip", "vdmcheck", "--skip", "memcheck"]) == 1
     lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("::")]
     errors = [ln for ln in lines if ln.startswith("::error ")]
-    assert errors == [f"::error file={bad},title=wingflap check symbols%3A fail::"
-                      + errors[0].split("::", 2)[2]], lines
+    assert errors == [f"::error file={bad},title=wingflap check symbols%3A fail::" + errors[0].split("::", 2)[2]], lines
     assert "defect_helper_table_size" in errors[0] and "\n" not in errors[0]
     monkeypatch.delenv("GITHUB_ACTIONS")
     cli.main([str(bad), "--skip", "vdmcheck", "--skip", "memcheck"])
@@ -158,10 +173,11 @@ def test_jobs_give_the_reports_of_one_at_a_time(defect_dir):
     one = [statuses(r) for r in check.check_all(fmus, jobs=1, only=only)]
     three = check.check_all(fmus, jobs=3, only=only)
     assert [statuses(r) for r in three] == one
-    assert [r.fmu for r in three] == [str(f) for f in fmus]      # in the order given
+    assert [r.fmu for r in three] == [str(f) for f in fmus]  # in the order given
 
 
 # ----------------------------------------------------- optional tools absent
+
 
 def test_tools_not_installed_do_not_fail_unless_required(defect_dir, monkeypatch, tmp_path, capsys):
     for var in ("WINGFLAP_FMUCHECK", "WINGFLAP_FMUSIM"):
@@ -176,6 +192,7 @@ def test_tools_not_installed_do_not_fail_unless_required(defect_dir, monkeypatch
     quick = ["--skip", "vdmcheck", "--skip", "memcheck", "--skip", "cosim", "--json"]
     assert cli.main([good, *quick]) == 0
     import json
+
     doc = json.loads(capsys.readouterr().out)
     got = {c["check"]: c for c in doc["fmus"][0]["checks"]}
     for name, how in (("fmucheck", "FMUComplianceChecker"), ("fmusim", "Reference-FMUs")):
@@ -185,7 +202,7 @@ def test_tools_not_installed_do_not_fail_unless_required(defect_dir, monkeypatch
     assert doc["ok"] is False and doc["require"] == ["fmusim"]
     assert cli.main([good, *quick, "--strict"]) == 1
     capsys.readouterr()
-    assert "shared" not in cli.parser().format_help()          # no default path outside the package
+    assert "shared" not in cli.parser().format_help()  # no default path outside the package
 
 
 def test_bad_options_are_usage_errors(capsys):

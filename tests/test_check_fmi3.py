@@ -20,6 +20,7 @@
 
 Tests that run fmuCheck or fmusim skip where ../shared/fmi-tools is absent.
 """
+
 from __future__ import annotations
 
 import json
@@ -39,12 +40,15 @@ from wingflap.fmus import fmi3 as build_fmi3
 from wingflap.fmus import native as build_native
 
 MODELS = build_native.available_models()
-TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"   # tests/conftest.py passes them on
+TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"  # tests/conftest.py passes them on
 HAVE_TOOLS = TOOLS.is_dir()
 needs_tools = pytest.mark.skipif(not HAVE_TOOLS, reason=f"no {TOOLS}")
-STOP = 0.2          # s: the short runs (host_stop_time) of the single checks
-NOT_APPLICABLE = {"vdmcheck": "FMI 2.0 static semantics only", "fmucheck": "reads FMI 1.0/2.0 only",
-                  "cosim": "loads FMI 1.0/2.0 only"}
+STOP = 0.2  # s: the short runs (host_stop_time) of the single checks
+NOT_APPLICABLE = {
+    "vdmcheck": "FMI 2.0 static semantics only",
+    "fmucheck": "reads FMI 1.0/2.0 only",
+    "cosim": "loads FMI 1.0/2.0 only",
+}
 
 
 @pytest.fixture(scope="session")
@@ -67,6 +71,7 @@ def fmi3_check(fmi3_dist):
     the tools are absent)."""
     import contextlib
     import io
+
     args = [*map(str, fmi3_dist.values()), "--json"] + ([] if HAVE_TOOLS else ["--skip", "fmusim"])
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
@@ -91,10 +96,15 @@ def _rewrite_member(src: Path, dst: Path, member: str, edit) -> Path:
 
 # --------------------------------------------------------------- FMI 3.0
 
+
 def test_every_fmi3_model_passes_check_with_exit_0(fmi3_check):
     code, doc = fmi3_check
-    assert code == 0 and doc["ok"], [(f["model"], c["check"], c["status"], c["detail"])
-                                     for f in doc["fmus"] for c in f["checks"] if c["status"] not in ("pass", "n/a")]
+    assert code == 0 and doc["ok"], [
+        (f["model"], c["check"], c["status"], c["detail"])
+        for f in doc["fmus"]
+        for c in f["checks"]
+        if c["status"] not in ("pass", "n/a")
+    ]
     assert sorted(f["model"] for f in doc["fmus"]) == sorted(MODELS)
     assert {f["fmi_version"] for f in doc["fmus"]} == {"3.0"}
 
@@ -111,10 +121,10 @@ def test_fmi3_model_checks(fmi3_check, fmi3_dist, model):
     assert got["validate"]["status"] == "pass", got["validate"]
     assert got["host"]["status"] == "pass" and "C host (FMI 3.0)" in got["host"]["detail"], got["host"]
     n = int(re.search(r": (\d+) checks passed", got["host"]["detail"]).group(1))
-    assert n >= 30, got["host"]   # 2 rounds x (init, run, state x 7, reset, terminate, free) + 2 instances
+    assert n >= 30, got["host"]  # 2 rounds x (init, run, state x 7, reset, terminate, free) + 2 instances
     for name, why in NOT_APPLICABLE.items():
         assert got[name]["status"] == "n/a" and why in got[name]["detail"], got[name]
-    assert "crosscheck" not in got          # only with --cross-check
+    assert "crosscheck" not in got  # only with --cross-check
     if not HAVE_TOOLS:
         pytest.skip(f"no {TOOLS}: fmusim not run")
     fmusim = got["fmusim"]
@@ -144,8 +154,12 @@ def test_not_applicable_is_not_a_failure_but_an_unasked_skip_is(fmi3_dist, tmp_p
 
 
 def test_fmi3_cross_check_is_not_applicable(fmi3_dist, tmp_path):
-    r = check.check_fmu(fmi3_dist["Actuator"], skip=[c for c in check.CHECKS if c != "crosscheck"],
-                        cross_check=tmp_path, workdir=tmp_path)
+    r = check.check_fmu(
+        fmi3_dist["Actuator"],
+        skip=[c for c in check.CHECKS if c != "crosscheck"],
+        cross_check=tmp_path,
+        workdir=tmp_path,
+    )
     got = {x.check: x for x in r.results}
     assert got["crosscheck"].status == "n/a" and "FMI 2.0 co-simulation only" in got["crosscheck"].detail
     assert r.ok(skip=check.CHECKS)
@@ -174,12 +188,18 @@ def test_libcosimpy_cannot_run_fmi3(fmi3_dist):
     an FMI 3.0 FMU (libcosimpy 0.0.6 dies with SIGSEGV).  Should a release
     run it, this fails: then cosim applies to FMI 3.0."""
     pytest.importorskip("libcosimpy")
-    p = subprocess.run([sys.executable, "-c", check.COSIM_CHILD, str(fmi3_dist["Actuator"]), "0.001", "10"],
-                       capture_output=True, text=True, timeout=120, env=check.portable_env())
+    p = subprocess.run(
+        [sys.executable, "-c", check.COSIM_CHILD, str(fmi3_dist["Actuator"]), "0.001", "10"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=check.portable_env(),
+    )
     assert p.returncode != 0, p.stdout
 
 
 # ------------------------------------------------- FMI 2.0 Model Exchange
+
 
 @needs_tools
 @pytest.mark.parametrize("model", ["WingFlap", "Actuator"])
@@ -191,7 +211,7 @@ def test_fmi2_model_exchange_is_checked(native_fmu, model, tmp_path):
     fc = check.check_fmucheck(fmu, tmp_path, stop_time=STOP)
     assert fc.status == "pass", fc.detail
     assert re.match(r"fmuCheck -k cs: 0 Error\(s\).*; -k me: 0 Error\(s\)", fc.detail), fc.detail
-    log = (tmp_path / f"{fmu.stem}.me.fmucheck.log").read_text()   # the ME run's own log
+    log = (tmp_path / f"{fmu.stem}.me.fmucheck.log").read_text()  # the ME run's own log
     assert "Version returned from ME FMU: '2.0'" in log and "Simulation finished successfully at time 0.2" in log
     assert log.strip().splitlines()[-1].strip() == "0 Error(s)"
     fs = check.check_fmusim(fmu, tmp_path, stop_time=STOP)
@@ -208,8 +228,9 @@ def _without_model_exchange(xml: bytes) -> bytes:
 @needs_tools
 def test_fmi2_co_simulation_only_runs_cs_only(native_fmu, tmp_path):
     """Without <ModelExchange> the checks are as before: -k cs, cs only."""
-    fmu = _rewrite_member(native_fmu("Actuator"), tmp_path / "Actuator.fmu", "modelDescription.xml",
-                          _without_model_exchange)
+    fmu = _rewrite_member(
+        native_fmu("Actuator"), tmp_path / "Actuator.fmu", "modelDescription.xml", _without_model_exchange
+    )
     assert check.interfaces(check.model_description(fmu)).names == ["cs"]
     fc = check.check_fmucheck(fmu, tmp_path, stop_time=STOP)
     fs = check.check_fmusim(fmu, tmp_path, stop_time=STOP)
@@ -223,11 +244,14 @@ def test_fmi2_check_fails_when_only_model_exchange_fails(native_fmu, tmp_path):
     """ModelExchange names a binary that is not there: co-simulation still
     passes in both tools, Model Exchange fails, so both checks fail and say
     which interface did."""
+
     def edit(xml: bytes) -> bytes:
-        out, n = re.subn(rb'<ModelExchange modelIdentifier="Actuator"',
-                         b'<ModelExchange modelIdentifier="Missing"', xml)
+        out, n = re.subn(
+            rb'<ModelExchange modelIdentifier="Actuator"', b'<ModelExchange modelIdentifier="Missing"', xml
+        )
         assert n == 1
         return out
+
     fmu = _rewrite_member(native_fmu("Actuator"), tmp_path / "Actuator.fmu", "modelDescription.xml", edit)
     for r in (check.check_fmucheck(fmu, tmp_path, stop_time=STOP), check.check_fmusim(fmu, tmp_path, stop_time=STOP)):
         first = r.detail.splitlines()[0]
@@ -246,23 +270,29 @@ def test_fmi2_check_fails_when_only_model_exchange_fails(native_fmu, tmp_path):
 FAULTS = {
     # fmi3SetFMUState (and the deserialised state, set the same way) restores
     # time, parameters and inputs but leaves the model state where it is
-    "state": ("    inst->core = *k;\n",
-              "    { double keep[sizeof inst->core.x / sizeof inst->core.x[0]];\n"
-              "      memcpy(keep, inst->core.x, sizeof keep); inst->core = *k;\n"
-              "      memcpy(inst->core.x, keep, sizeof keep); }\n"),
+    "state": (
+        "    inst->core = *k;\n",
+        "    { double keep[sizeof inst->core.x / sizeof inst->core.x[0]];\n"
+        "      memcpy(keep, inst->core.x, sizeof keep); inst->core = *k;\n"
+        "      memcpy(inst->core.x, keep, sizeof keep); }\n",
+    ),
     # every instance is one static instance (a global shared between instances)
-    "global": ("    inst = (instance_t *)calloc(1, sizeof(instance_t));\n",
-               "    { static instance_t *the_one;\n"
-               "      if (!the_one) the_one = (instance_t *)calloc(1, sizeof(instance_t));\n"
-               "      inst = the_one;\n"
-               "      if (inst) memset(inst, 0, sizeof *inst); }\n"),
+    "global": (
+        "    inst = (instance_t *)calloc(1, sizeof(instance_t));\n",
+        "    { static instance_t *the_one;\n"
+        "      if (!the_one) the_one = (instance_t *)calloc(1, sizeof(instance_t));\n"
+        "      inst = the_one;\n"
+        "      if (inst) memset(inst, 0, sizeof *inst); }\n",
+    ),
     # legal: the FMU asks to end the run at t = 0.1 s (terminateSimulation)
-    "end": ("    inst->core.last_step_status = fmi3OK;\n    *lastSuccessfulTime = inst->core.time;\n",
-            "    inst->core.last_step_status = fmi3OK;\n    *lastSuccessfulTime = inst->core.time;\n"
-            "    if (inst->core.time >= 0.1 - 1e-9) *terminateSimulation = true;\n"),
+    "end": (
+        "    inst->core.last_step_status = fmi3OK;\n    *lastSuccessfulTime = inst->core.time;\n",
+        "    inst->core.last_step_status = fmi3OK;\n    *lastSuccessfulTime = inst->core.time;\n"
+        "    if (inst->core.time >= 0.1 - 1e-9) *terminateSimulation = true;\n",
+    ),
     "none": None,
 }
-FREE_ONE = "    free(inst->name);\n    free(inst);\n"   # the shared instance must not be freed
+FREE_ONE = "    free(inst->name);\n    free(inst);\n"  # the shared instance must not be freed
 
 
 @pytest.fixture(scope="session")
@@ -287,11 +317,13 @@ def broken_actuator(fmi3_dist, tmp_path_factory):
                     assert text.count(FREE_ONE) == 1, "the FMI 3.0 glue changed; update the patch"
                     text = text.replace(FREE_ONE, "")
                 glue.write_text(text)
-            build_native.compile_binary("Actuator", folder / "sources",
-                                        folder / "binaries" / build_fmi3.PLATFORM / "Actuator.so")
+            build_native.compile_binary(
+                "Actuator", folder / "sources", folder / "binaries" / build_fmi3.PLATFORM / "Actuator.so"
+            )
             built[fault] = work / fmu.name
             build_native.zip_folder(folder, built[fault])
         return built[fault]
+
     return get
 
 
@@ -308,15 +340,15 @@ def test_fmi3_host_catches_a_broken_fmu(broken_actuator, fault, tmp_path):
     assert r.status == "fail", r.detail
     if fault == "state":
         # state-restore and serialize-restore of both rounds, nothing else
-        assert first.endswith("; failed: state-restore[0,0], serialize-restore[0,0], "
-                              "state-restore[1,0], serialize-restore[1,0]"), r.detail
+        assert first.endswith(
+            "; failed: state-restore[0,0], serialize-restore[0,0], state-restore[1,0], serialize-restore[1,0]"
+        ), r.detail
         assert "FAIL state-restore[0,0] re-run from fmi3SetFMUState" in r.detail
         assert "call[" not in r.detail
     else:
         # both rounds pass alone; the second of two live instances is the first one
         assert "; failed:" not in first, r.detail
-        assert re.search(r"FAIL call\[together,1\] fmi3DoStep\(t=0, h=0\.001\) returned status 3", r.detail), \
-            r.detail
+        assert re.search(r"FAIL call\[together,1\] fmi3DoStep\(t=0, h=0\.001\) returned status 3", r.detail), r.detail
 
 
 def test_fmi3_host_reports_the_early_end(broken_actuator, tmp_path):
@@ -328,8 +360,12 @@ def test_fmi3_host_reports_the_early_end(broken_actuator, tmp_path):
     spec.write_text(check.host_spec(folder, check.model_description(fmu), STOP))
     r = host.run_spec(check.build_host(tmp_path, "3.0"), spec, env=check.portable_env())
     assert r.ok, r.stdout[-3000:]
-    assert re.search(r"^ok end the FMU ends the run at t = 0\.1\d*: fmi3DoStep returned status 0 "
-                     r"with terminateSimulation = true", r.stdout, re.M), r.stdout[-3000:]
+    assert re.search(
+        r"^ok end the FMU ends the run at t = 0\.1\d*: fmi3DoStep returned status 0 "
+        r"with terminateSimulation = true",
+        r.stdout,
+        re.M,
+    ), r.stdout[-3000:]
     assert r.stdout.count("100 steps of 0.001 s to t=0.1,") >= 5, r.stdout[-3000:]
     compared = {f"{c}[{k},0]" for k in (0, 1) for c in ("state-restore", "serialize-restore", "reset-rerun")}
     assert set(r.checks) == compared | {"together[0]", "together[1]", "end"} and all(r.checks.values()), r.checks

@@ -11,6 +11,7 @@ preload recipe -- and through fmuCheck and fmusim, which must fail it: its
 binary needs libpython, which a portable host does not provide.  pythonfmu
 FMUs run a short experiment in the C host (~0.2 ms a step).
 """
+
 from __future__ import annotations
 
 import json
@@ -32,7 +33,7 @@ from wingflap.physics import model
 
 NATIVE = build_native.available_models()
 PYTHONFMU_HOST_STOP = 0.5  # s of simulated time in the C host for pythonfmu FMUs
-TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"   # tests/conftest.py passes them on
+TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"  # tests/conftest.py passes them on
 needs_tools = pytest.mark.skipif(not TOOLS.is_dir(), reason=f"no {TOOLS}")
 
 
@@ -48,6 +49,7 @@ def fmus(native_fmu) -> dict:
 @pytest.fixture(scope="session")
 def pythonfmus(tmp_path_factory) -> dict:
     from wingflap.fmus import pythonfmu as build_controllers
+
     return build_controllers.ensure_built(tmp_path_factory.mktemp("pythonfmu"))
 
 
@@ -59,8 +61,10 @@ def plant_report(fmus, tmp_path_factory):
 @pytest.fixture(scope="session")
 def pythonfmu_reports(pythonfmus, tmp_path_factory) -> dict:
     work = tmp_path_factory.mktemp("check_pythonfmu")
-    return {name: check.check_fmu(path, workdir=work, host_stop_time=PYTHONFMU_HOST_STOP)
-            for name, path in pythonfmus.items()}
+    return {
+        name: check.check_fmu(path, workdir=work, host_stop_time=PYTHONFMU_HOST_STOP)
+        for name, path in pythonfmus.items()
+    }
 
 
 def result(report, which):
@@ -70,7 +74,7 @@ def result(report, which):
 @pytest.mark.parametrize("which", [c for c in check.CHECKS if c != "crosscheck"])
 def test_plant_passes_every_check(plant_report, which):
     r = result(plant_report, which)
-    if r.status == "not installed":     # fmuCheck, fmusim, valgrind, wine: optional
+    if r.status == "not installed":  # fmuCheck, fmusim, valgrind, wine: optional
         pytest.skip(r.detail)
     if which == "host[aarch64-linux]":  # FMI 2.0 has no ARM platform
         assert r.status == "n/a" and "FMI 2.0 names no aarch64" in r.detail, r.detail
@@ -102,10 +106,11 @@ def test_pythonfmu_is_not_portable(pythonfmu_reports, name, which):
     assert r.status == "fail", r.detail
     assert "pythonfmu" in r.detail and "libpython" in r.detail, r.detail
     if which == "fmucheck":
-        assert "_Py_NoneStruct" in r.detail, r.detail   # FMI Library's dlopen message
+        assert "_Py_NoneStruct" in r.detail, r.detail  # FMI Library's dlopen message
 
 
 # ------------------------------------------------------- the checker can fail
+
 
 def _rewrite_member(src: Path, dst: Path, member: str, edit) -> Path:
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
@@ -126,7 +131,8 @@ def test_validation_catches_broken_model_description(fmus, tmp_path):
         text = xml.decode()
         i = text.index('name="h"')
         j = text.index('causality="output"', i)
-        return (text[:j] + 'causality="local"' + text[j + len('causality="output"'):]).encode()
+        return (text[:j] + 'causality="local"' + text[j + len('causality="output"') :]).encode()
+
     bad = _rewrite_member(fmus["WingFlap"], tmp_path / "WingFlap.fmu", "modelDescription.xml", edit)
     fmpy_result = check.check_validate(bad)
     assert fmpy_result.status == "fail" and "Outputs" in fmpy_result.detail, fmpy_result.detail
@@ -135,8 +141,9 @@ def test_validation_catches_broken_model_description(fmus, tmp_path):
 
 
 def test_host_catches_missing_binary(fmus, tmp_path):
-    bad = _rewrite_member(fmus["WingFlap"], tmp_path / "WingFlap.fmu",
-                          "binaries/linux64/WingFlap.so", lambda data: None)
+    bad = _rewrite_member(
+        fmus["WingFlap"], tmp_path / "WingFlap.fmu", "binaries/linux64/WingFlap.so", lambda data: None
+    )
     result = check.check_host(bad, tmp_path)
     assert result.status == "fail" and "linux64" in result.detail
 
@@ -147,6 +154,7 @@ def test_fmucheck_and_fmusim_catch_an_fmu_that_refuses_to_instantiate(fmus, tmp_
     # tools must fail, with the FMU's own message.
     def edit(xml: bytes) -> bytes:
         return xml.replace(b'guid="{5b6c', b'guid="{0000', 1)
+
     bad = _rewrite_member(fmus["WingFlap"], tmp_path / "WingFlap.fmu", "modelDescription.xml", edit)
     for r in (check.check_fmucheck(bad, tmp_path), check.check_fmusim(bad, tmp_path)):
         assert r.status == "fail" and "wrong GUID" in r.detail, (r.check, r.detail)
@@ -155,8 +163,20 @@ def test_fmucheck_and_fmusim_catch_an_fmu_that_refuses_to_instantiate(fmus, tmp_
 def test_missing_tool_is_a_skip_that_fails(fmus, tmp_path, capsys):
     plant = str(fmus["WingFlap"])
     others = [a for c in ("validate", "vdmcheck", "host", "cosim") for a in ("--skip", c)]
-    assert cli.main([plant, *others, "--fmucheck", str(tmp_path / "nofmuCheck"),
-                       "--fmusim", str(tmp_path / "nofmusim"), "--json"]) == 1
+    assert (
+        cli.main(
+            [
+                plant,
+                *others,
+                "--fmucheck",
+                str(tmp_path / "nofmuCheck"),
+                "--fmusim",
+                str(tmp_path / "nofmusim"),
+                "--json",
+            ]
+        )
+        == 1
+    )
     doc = json.loads(capsys.readouterr().out)
     got = {c["check"]: c for c in doc["fmus"][0]["checks"]}
     for name in ("fmucheck", "fmusim"):
@@ -192,6 +212,7 @@ def test_usage_errors(capsys):
 
 
 # --------------------------------------------------------------- cross-check
+
 
 @pytest.fixture(scope="session")
 def cross_dir(fmus, tmp_path_factory) -> Path:
@@ -242,7 +263,7 @@ def test_cross_check_detects_tampering(cross_dir, fmus, tmp_path):
     shutil.copytree(src, folder)
     names, ref = crosscheck.read_csv(folder / "WingFlap_ref.csv")
     j = names.index("alpha")
-    ref[len(ref) // 2:, j] *= 1.01
+    ref[len(ref) // 2 :, j] *= 1.01
     crosscheck.write_csv(folder / "WingFlap_ref.csv", names, ref)
     problems = crosscheck.check_folder(folder, fmus["WingFlap"])
     assert any("alpha" in p for p in problems), problems
@@ -256,32 +277,40 @@ def test_check_command_reads_cross_check_dir(cross_dir, capsys):
     assert len(re.findall(r"^  pass +crosscheck ", out, re.M)) == len(NATIVE), out
 
 
-@pytest.mark.parametrize("flaw, caught, said", [
-    ("", {"together[0]", "together[1]"}, None),                       # instances share a global
-    ("-DBAD_RESET", {"reset-rerun[0,0]", "together[0]", "together[1]"}, None),
-    ("-DBAD_STATE", {"state-restore[0,0]", "serialize-restore[0,0]", "together[0]", "together[1]"}, None),
-    # a discard that asks to terminate is a legal end (the round is made again to
-    # there); what is caught is still the shared global, which the first, cut
-    # run now leaves behind for the rerun after fmi2Reset too
-    ("-DEND_EARLY", {"reset-rerun[0,0]", "together[0]", "together[1]"}, "ends the run at t = 0.5"),
-    # ... a discard that does not ask to terminate is a step the FMU cannot make
-    ("-DBAD_DISCARD", set(), "does not ask to terminate"),
-])
+@pytest.mark.parametrize(
+    "flaw, caught, said",
+    [
+        ("", {"together[0]", "together[1]"}, None),  # instances share a global
+        ("-DBAD_RESET", {"reset-rerun[0,0]", "together[0]", "together[1]"}, None),
+        ("-DBAD_STATE", {"state-restore[0,0]", "serialize-restore[0,0]", "together[0]", "together[1]"}, None),
+        # a discard that asks to terminate is a legal end (the round is made again to
+        # there); what is caught is still the shared global, which the first, cut
+        # run now leaves behind for the rerun after fmi2Reset too
+        ("-DEND_EARLY", {"reset-rerun[0,0]", "together[0]", "together[1]"}, "ends the run at t = 0.5"),
+        # ... a discard that does not ask to terminate is a step the FMU cannot make
+        ("-DBAD_DISCARD", set(), "does not ask to terminate"),
+    ],
+)
 def test_host_catches_a_broken_fmu(tmp_path, flaw, caught, said):
     """The C host's comparisons can fail: a tiny native FMU with one global
     state for all instances (and, in turn, a reset or state restore that does
     nothing, an early end, a discarded step) fails exactly the comparisons it
     should, and no others."""
     from wingflap.fmi import host
+
     if not shutil.which("cc"):
         pytest.skip("no C compiler")
     lib = tmp_path / "Bad.so"
     src = Path(__file__).parent / "harness" / "broken_fmu.c"
-    subprocess.run(["cc", "-shared", "-fPIC", f"-I{host.fmi_headers()}", *filter(None, [flaw]),
-                    str(src), "-o", str(lib)], check=True)
+    subprocess.run(
+        ["cc", "-shared", "-fPIC", f"-I{host.fmi_headers()}", *filter(None, [flaw]), str(src), "-o", str(lib)],
+        check=True,
+    )
     spec = tmp_path / "bad.spec"
-    spec.write_text(f"library {lib}\nguid {{bad}}\nresources {tmp_path.as_uri()}/\ntime 0 1 0.01\n"
-                    "state 1 1\nrounds 1\ntogether 2\ninput R 1 0.5 0.01 u\noutput R 0 x\n")
+    spec.write_text(
+        f"library {lib}\nguid {{bad}}\nresources {tmp_path.as_uri()}/\ntime 0 1 0.01\n"
+        "state 1 1\nrounds 1\ntogether 2\ninput R 1 0.5 0.01 u\noutput R 0 x\n"
+    )
     r = host.run_spec(host.compile_host(tmp_path), spec)
     assert not r.ok and r.returncode == 1, r.stdout
     assert {name for name, ok in r.checks.items() if not ok} == caught, r.stdout
@@ -322,18 +351,26 @@ def test_check_passes_every_reference_fmu_fmi2_and_fmi3(capsys):
     (Scheduled Execution only) is n/a for what needs CS or ME, and Roberts'
     1e8 s default experiment is cut to 10^4 steps."""
     from wingflap.check import limits
+
     fmus = sorted(REFERENCE_MULTI.glob("fmi[23]/*.fmu"))
     assert len(fmus) == 15
     code = cli.main([*map(str, fmus), "--json", "--jobs", "2", "--skip", "vdmcheck"])
     doc = json.loads(capsys.readouterr().out)
-    failed = {f["fmu"]: [(c["check"], c["status"], c["detail"]) for c in f["checks"]
-                         if c["status"] not in ("pass", "n/a", "not installed") and c["check"] != "vdmcheck"]
-              for f in doc["fmus"] if not f["ok"]}
+    failed = {
+        f["fmu"]: [
+            (c["check"], c["status"], c["detail"])
+            for c in f["checks"]
+            if c["status"] not in ("pass", "n/a", "not installed") and c["check"] != "vdmcheck"
+        ]
+        for f in doc["fmus"]
+        if not f["ok"]
+    }
     assert code == 0 and not failed, failed
 
     def checks(path_end):
         entry = next(f for f in doc["fmus"] if f["fmu"].endswith(path_end))
         return {c["check"]: c for c in entry["checks"]}
+
     stair = checks("fmi3/Stair.fmu")
     assert stair["host"]["status"] == "pass", stair["host"]
     clocks = checks("fmi3/Clocks.fmu")

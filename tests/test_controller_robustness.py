@@ -19,6 +19,7 @@ test_fuzz.py).
 Each FMU's table runs in its own subprocess, so a crash fails a test instead of
 killing pytest (and the child's exit status is checked).
 """
+
 from __future__ import annotations
 
 import json
@@ -27,7 +28,7 @@ import subprocess
 import sys
 
 import pytest
-from raw_fmi import H, STATES, RawSlave, fmi2Error, fmi2Fatal, fmi2OK, fmi2Warning, status_of
+from raw_fmi import STATES, H, RawSlave, fmi2Error, fmi2Fatal, fmi2OK, fmi2Warning, status_of
 
 NAMES = ("VelocityFeedback", "LQR", "MBB", "FLC", "Disturbance")
 READABLE = {"initializationMode", "stepComplete", "terminated"}
@@ -38,7 +39,7 @@ ALLOWED = {
     "fmi2ExitInitializationMode": {"initializationMode"},
     "fmi2Terminate": {"stepComplete"},
     "fmi2DoStep": {"stepComplete"},
-    "fmi2CancelStep": set(),          # only in stepInProgress (asynchronous steps)
+    "fmi2CancelStep": set(),  # only in stepInProgress (asynchronous steps)
     "fmi2GetStatus": {"stepComplete", "terminated"},
     "fmi2GetReal(output)": READABLE,
     "fmi2GetReal(parameter)": READABLE,
@@ -48,12 +49,18 @@ ALLOWED = {
     "fmi2SetReal(fixed parameter)": {"instantiated", "initializationMode"},
     "fmi2SetReal(tunable parameter)": {"instantiated", "initializationMode", "stepComplete"},
     "fmi2SetInteger(fixed parameter)": {"instantiated", "initializationMode"},
-    "fmi2SetReal(output)": set(),     # initial = calculated: never settable
+    "fmi2SetReal(output)": set(),  # initial = calculated: never settable
 }
 # Allowed calls that change nothing and must return fmi2OK.
-MUST_SUCCEED = {"fmi2GetReal(output)", "fmi2GetReal(parameter)", "fmi2GetInteger(parameter)",
-                "fmi2SetReal(input)", "fmi2SetReal(fixed parameter)", "fmi2SetReal(tunable parameter)",
-                "fmi2SetInteger(fixed parameter)"}
+MUST_SUCCEED = {
+    "fmi2GetReal(output)",
+    "fmi2GetReal(parameter)",
+    "fmi2GetInteger(parameter)",
+    "fmi2SetReal(input)",
+    "fmi2SetReal(fixed parameter)",
+    "fmi2SetReal(tunable parameter)",
+    "fmi2SetInteger(fixed parameter)",
+}
 FORBIDDEN = [(s, f) for f, ok in ALLOWED.items() for s in STATES if s not in ok]
 SUCCEED = [(s, f) for f, ok in ALLOWED.items() if f in MUST_SUCCEED for s in STATES if s in ok]
 BAD_LABELS = ("zero", "negative", "nan", "+inf", "-inf", "huge")
@@ -68,6 +75,7 @@ def bad_value(label: str, default: float) -> float:
 
 
 # --------------------------------------------------------------- the child
+
 
 def child(fmu_path: str) -> None:
     """Run the state table, the bad parameters and the bad inputs; print one JSON document."""
@@ -84,14 +92,15 @@ def child(fmu_path: str) -> None:
         "output": pick(lambda v: v.causality == "output" and v.type == "Real"),
         "input": pick(lambda v: v.causality == "input" and v.type == "Real"),
         "parameter": pick(lambda v: v.causality == "parameter" and v.type == "Real"),
-        "fixed parameter": pick(lambda v: v.causality == "parameter" and v.variability == "fixed"
-                                and v.type == "Real"),
-        "tunable parameter": pick(lambda v: v.causality == "parameter" and v.variability == "tunable"
-                                  and v.type == "Real"),
+        "fixed parameter": pick(lambda v: v.causality == "parameter" and v.variability == "fixed" and v.type == "Real"),
+        "tunable parameter": pick(
+            lambda v: v.causality == "parameter" and v.variability == "tunable" and v.type == "Real"
+        ),
         "integer parameter": pick(lambda v: v.causality == "parameter" and v.type == "Integer"),
     }
     inputs = [v for v in mv if v.causality == "input"]
     outputs = [v.valueReference for v in mv if v.causality == "output"]
+
     def vrs(*vs):
         return (fmi2ValueReference * len(vs))(*[v.valueReference for v in vs])
 
@@ -115,15 +124,23 @@ def child(fmu_path: str) -> None:
             "fmi2GetStatus": (None, lambda: fmu.fmi2GetStatus(c, 0, byref(c_int()))),
             "fmi2GetReal(output)": ("output", lambda: fmu.fmi2GetReal(c, vrs(o), 1, reals(0.0))),
             "fmi2GetReal(parameter)": ("parameter", lambda: fmu.fmi2GetReal(c, vrs(p), 1, reals(0.0))),
-            "fmi2GetInteger(parameter)": ("integer parameter",
-                                          lambda: fmu.fmi2GetInteger(c, vrs(ip), 1, (c_int * 1)())),
+            "fmi2GetInteger(parameter)": (
+                "integer parameter",
+                lambda: fmu.fmi2GetInteger(c, vrs(ip), 1, (c_int * 1)()),
+            ),
             "fmi2SetReal(input)": ("input", lambda: fmu.fmi2SetReal(c, vrs(i), 1, reals(0.0))),
-            "fmi2SetReal(fixed parameter)": ("fixed parameter",
-                                             lambda: fmu.fmi2SetReal(c, vrs(fx), 1, reals(start(fx)))),
-            "fmi2SetReal(tunable parameter)": ("tunable parameter",
-                                               lambda: fmu.fmi2SetReal(c, vrs(tu), 1, reals(start(tu)))),
-            "fmi2SetInteger(fixed parameter)": ("integer parameter", lambda: fmu.fmi2SetInteger(
-                c, vrs(ip), 1, (c_int * 1)(int(start(ip))))),
+            "fmi2SetReal(fixed parameter)": (
+                "fixed parameter",
+                lambda: fmu.fmi2SetReal(c, vrs(fx), 1, reals(start(fx))),
+            ),
+            "fmi2SetReal(tunable parameter)": (
+                "tunable parameter",
+                lambda: fmu.fmi2SetReal(c, vrs(tu), 1, reals(start(tu))),
+            ),
+            "fmi2SetInteger(fixed parameter)": (
+                "integer parameter",
+                lambda: fmu.fmi2SetInteger(c, vrs(ip), 1, (c_int * 1)(int(start(ip)))),
+            ),
             "fmi2SetReal(output)": ("output", lambda: fmu.fmi2SetReal(c, vrs(o), 1, reals(0.0))),
         }
 
@@ -169,8 +186,17 @@ def child(fmu_path: str) -> None:
         except FMICallException as e:
             rerun, rerun_error = None, str(e)
         fmu.fmi2FreeInstance(c)
-        machine.append(dict(state=state, function=function, status=st, messages=messages, reset=reset,
-                            rerun_same=rerun == reference, rerun_error=rerun_error))
+        machine.append(
+            dict(
+                state=state,
+                function=function,
+                status=st,
+                messages=messages,
+                reset=reset,
+                rerun_same=rerun == reference,
+                rerun_error=rerun_error,
+            )
+        )
 
     params = []
     for v in mv:
@@ -184,8 +210,9 @@ def child(fmu_path: str) -> None:
             del log[:]
             set_status = status_of(lambda: fmu.fmi2SetReal(c, vrs(v), 1, reals(x)))
             exit_status = status_of(lambda: fmu.fmi2ExitInitializationMode(c))
-            params.append(dict(name=v.name, label=label, value=repr(x), set=set_status, exit=exit_status,
-                               messages=errors()))
+            params.append(
+                dict(name=v.name, label=label, value=repr(x), set=set_status, exit=exit_status, messages=errors())
+            )
             fmu.fmi2FreeInstance(c)
 
     bad_inputs = []
@@ -198,8 +225,7 @@ def child(fmu_path: str) -> None:
             del log[:]
             set_status = status_of(lambda: fmu.fmi2SetReal(c, vrs(v), 1, reals(x)))
             get_status = status_of(lambda: fmu.fmi2GetReal(c, vrs(var["output"]), 1, reals(0.0)))
-            bad_inputs.append(dict(name=v.name, label=label, set=set_status, get=get_status,
-                                   messages=errors()))
+            bad_inputs.append(dict(name=v.name, label=label, set=set_status, get=get_status, messages=errors()))
             fmu.fmi2FreeInstance(c)
     defaults = {v.name: start(v) for v in mv if v.causality == "parameter"}
     print(json.dumps(dict(machine=machine, params=params, inputs=bad_inputs, defaults=defaults)))
@@ -207,17 +233,18 @@ def child(fmu_path: str) -> None:
 
 # ------------------------------------------------------------ the oracle
 
+
 def library_refuses(name: str, p: dict) -> bool:
     """Does the library (the laws the FMUs call) refuse parameters p of FMU ``name``?"""
-    from wingflap.physics import control, loads, model
     from wingflap import declarations as decl
+    from wingflap.physics import control, loads, model
 
     plant = {v.name: p[v.name] for v in decl.by_causality("parameter") if v.name in p}
     weights = {k: p[k] for k in ("q_disp", "q_vel", "q_lag", "r_u") if k in p}
-    if any(v != v for v in p.values()):   # the FMUs' common rule (fmu_common), used or not
+    if any(v != v for v in p.values()):  # the FMUs' common rule (fmu_common), used or not
         return True
     try:
-        if name == "VelocityFeedback":   # the gains: any finite value (negative ones destabilise)
+        if name == "VelocityFeedback":  # the gains: any finite value (negative ones destabilise)
             if not (math.isfinite(p["g_h"]) and math.isfinite(p["g_alpha"])):
                 raise ValueError("gain not finite")
         elif name == "FLC":
@@ -229,8 +256,9 @@ def library_refuses(name: str, p: dict) -> bool:
             control.check_mbb(p["u_max"], p["delta"], int(p["mode"]))
             (control.lqr_design, control.lyapunov_design)[int(p["design"])](plant, **weights)
         elif name == "Disturbance":
-            loads.load_function(int(p["kind"]), P_m=p["P_m"], t_p=p["t_p"], r=p["r"], w_0=p["w_0"],
-                                L_g=p["L_g"], V=p["V"], t_0=p["t_0"])
+            loads.load_function(
+                int(p["kind"]), P_m=p["P_m"], t_p=p["t_p"], r=p["r"], w_0=p["w_0"], L_g=p["L_g"], V=p["V"], t_0=p["t_0"]
+            )
     except (ValueError, model.ParameterError):
         return True
     return False
@@ -238,17 +266,23 @@ def library_refuses(name: str, p: dict) -> bool:
 
 # ---------------------------------------------------------------- the tests
 
+
 @pytest.fixture(scope="module")
 def tables(pythonfmu_dist):
     cache = {}
 
     def get(name):
         if name not in cache:
-            p = subprocess.run([sys.executable, __file__, str(pythonfmu_dist / f"{name}.fmu")], capture_output=True,
-                               text=True, timeout=300)
+            p = subprocess.run(
+                [sys.executable, __file__, str(pythonfmu_dist / f"{name}.fmu")],
+                capture_output=True,
+                text=True,
+                timeout=300,
+            )
             assert p.returncode == 0, f"the {name} child died (exit {p.returncode}):\n{p.stderr[-3000:]}"
             cache[name] = json.loads(p.stdout.strip().splitlines()[-1])
         return cache[name]
+
     return get
 
 
@@ -313,8 +347,13 @@ def test_bad_parameters_refused_exactly_where_the_rule_says_and_named(tables, na
 def test_non_finite_inputs_refused_at_the_output_read_and_named(tables, name):
     rows = tables(name)["inputs"]
     assert rows
-    wrong = [r for r in rows if r["set"] != fmi2OK or r["get"] == fmi2OK
-             or not any(f"{r['name']} = " in m and "not finite" in m for m in r["messages"])]
+    wrong = [
+        r
+        for r in rows
+        if r["set"] != fmi2OK
+        or r["get"] == fmi2OK
+        or not any(f"{r['name']} = " in m and "not finite" in m for m in r["messages"])
+    ]
     assert not wrong, wrong
 
 

@@ -8,18 +8,18 @@ WingFlap.fmu with the controller FMU through fmpy (a short Python loop, step
 h = 1 ms: plant outputs at t -> controller -> u held over [t, t + h]).
 Decay rates are fitted to the envelope of the pitch response (log of its peaks).
 """
+
 from __future__ import annotations
 
-import os
 import subprocess
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
-from raw_fmi import RawSlave
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from raw_fmi import RawSlave
 
 from wingflap.physics import control, model
 
@@ -30,16 +30,20 @@ PAPER = [f"x[{k}]" for k in range(1, 11)]
 
 # ------------------------------------------------------------------ helpers
 
+
 @pytest.fixture(scope="module")
 def v_flutter() -> float:
     """Bending-torsion flutter speed (m/s) of Table 1 (wingflap.physics.flutter, eigenvalues)."""
     try:
         from wingflap.physics.flutter import flutter_speed
+
         return flutter_speed(model.default_parameters())
-    except ImportError:   # local bisection on the low-frequency (< 80 rad/s) modes
+    except ImportError:  # local bisection on the low-frequency (< 80 rad/s) modes
+
         def growth(V):
             ev = model.eigenvalues(V=V)
             return max(e.real for e in ev if 0 < abs(e.imag) < 80)
+
         lo, hi = 100.0, 150.0
         for _ in range(50):
             mid = 0.5 * (lo + hi)
@@ -57,8 +61,12 @@ class Fmu:
         self.md = md
         logs = logs if logs is not None else []
         self.logs = logs
-        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.slave = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=extract(str(path)),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         self.slave.instantiate(loggingOn=False)
         self.slave.setupExperiment(startTime=0.0)
         self.slave.enterInitializationMode()
@@ -137,9 +145,11 @@ def plant_param_dict(V, **extra):
 
 # --------------------------------------------------------- FMU quality checks
 
+
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_fmpy_validate_reports_no_problems(pythonfmu_dist, name):
     from fmpy.validation import validate_fmu
+
     assert validate_fmu(str(pythonfmu_dist / f"{name}.fmu")) == []
 
 
@@ -150,13 +160,13 @@ def test_model_description_units_and_dependencies(pythonfmu_dist):
     assert float(by["V"].start) == pytest.approx(model.default_parameters()["V"], rel=1e-15)
     (out,) = lqr.outputs
     assert out.variable.name == "u"
-    assert sorted(v.name for v in out.dependencies) == sorted(PAPER)   # feedthrough from all 10
+    assert sorted(v.name for v in out.dependencies) == sorted(PAPER)  # feedthrough from all 10
     vf = read_model_description(str(pythonfmu_dist / "VelocityFeedback.fmu"))
     assert {v.name for v in vf.outputs[0].dependencies} == {"h_dot", "alpha_dot"}
     assert {v.name: v.unit for v in vf.modelVariables}["g_h"] == "N.s/m"
     dis = read_model_description(str(pythonfmu_dist / "Disturbance.fmu"))
     assert [o.variable.name for o in dis.outputs] == ["f_b", "f_b_dot", "w_G", "w_G_dot"]
-    assert all(o.dependencies == [] for o in dis.outputs)      # a source: no input
+    assert all(o.dependencies == [] for o in dis.outputs)  # a source: no input
     assert {v.name: v.unit for v in dis.modelVariables}["f_b_dot"] == "N/m/s"
     with zipfile.ZipFile(pythonfmu_dist / "Disturbance.fmu") as z:
         xml = z.read("modelDescription.xml").decode()
@@ -196,6 +206,7 @@ def test_fmu_state_round_trip_through_fmpy(pythonfmu_dist, name):
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_loads_and_steps_in_libcosimpy(pythonfmu_dist, name):
     from wingflap.check.checks import check_cosim
+
     r = check_cosim(pythonfmu_dist / f"{name}.fmu")
     assert r.status == "pass", r.detail
 
@@ -206,6 +217,7 @@ def test_c_host_with_the_python_preload_recipe(pythonfmu_dist, tmp_path):
     PYTHONHOME and PYTHONPATH: instantiate, initialise, step, state round trips,
     reset, two instances. Short run (0.05 s) to keep the test fast."""
     from wingflap.check import checks as check
+
     fmu = pythonfmu_dist / "LQR.fmu"
     md = check.model_description(fmu)
     unpacked = tmp_path / "LQR"
@@ -216,8 +228,13 @@ def test_c_host_with_the_python_preload_recipe(pythonfmu_dist, tmp_path):
     (tmp_path / "lqr.spec").write_text(spec + "\n")
     env = check.python_preload_env()
     assert "libpython3.11.so" in env["LD_PRELOAD"]
-    p = subprocess.run([str(check.build_host(tmp_path)), str(tmp_path / "lqr.spec")],
-                       capture_output=True, text=True, env=env, timeout=120)
+    p = subprocess.run(
+        [str(check.build_host(tmp_path)), str(tmp_path / "lqr.spec")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     lines = p.stdout.strip().splitlines()
     assert lines and lines[-1].startswith("PASS"), p.stdout[-2000:] + p.stderr[-2000:]
     assert not [ln for ln in lines if ln.startswith("FAIL")]
@@ -242,6 +259,7 @@ def test_bad_parameter_is_refused_and_named(pythonfmu_dist):
 
 
 # ------------------------------------------------------------------ the laws
+
 
 def test_lqr_gain_on_the_paper_vector_is_exact_on_its_range(v_flutter):
     d = control.lqr_design(V=1.05 * v_flutter)
@@ -276,15 +294,15 @@ def test_lqr_turns_growing_flutter_into_decay_measured_in_cosimulation(pythonfmu
     open_growth = -control.decay_rate(model.eigenvalues(V=V))
     t, a_open, _ = cosim(plant_fmu, None, plant_param_dict(V), {}, PAPER, 2000, "open")
     measured_growth = -envelope_rate(t, a_open, 0.8)
-    assert open_growth > 2.0                                   # flutter: e^{2.5 t}
+    assert open_growth > 2.0  # flutter: e^{2.5 t}
     assert measured_growth == pytest.approx(open_growth, rel=0.03)
 
-    d = control.lqr_design(V=V)          # q_disp = 1, q_vel = q_lag = 0, r_u = 1e-6
+    d = control.lqr_design(V=V)  # q_disp = 1, q_vel = q_lag = 0, r_u = 1e-6
     rate = control.decay_rate(d.closed_loop_eigenvalues)
     t, a, u = cosim(plant_fmu, pythonfmu_dist / "LQR.fmu", plant_param_dict(V), {"V": V}, PAPER, 3000, "lqr")
     measured = envelope_rate(t, a, 1.0)
     assert measured > 2.0
-    assert measured == pytest.approx(rate, rel=0.03)                     # continuous A - B K
+    assert measured == pytest.approx(rate, rel=0.03)  # continuous A - B K
     assert measured == pytest.approx(sampled_decay(plant, d.K8), rel=0.01)  # the loop stepped
     assert abs(a[-1]) < 1e-3 * abs(a[0])
 
@@ -300,13 +318,20 @@ def test_velocity_feedback_sign_and_combined_law(pythonfmu_dist, plant_fmu, v_fl
         K = control.velocity_feedback_gain(gh, ga)
         rates[label] = control.decay_rate(np.linalg.eigvals(control.closed_loop_matrix(plant, K[:8])))
     open_rate = control.decay_rate(model.eigenvalues(V=V, **extra))
-    assert abs(open_rate) < 0.02                        # neutral at V_F
+    assert abs(open_rate) < 0.02  # neutral at V_F
     assert 0 < rates["h"] < rates["alpha"] < rates["both"]
 
     measured = {}
     for label, (gh, ga) in {"alpha": (0.0, G), "both": (G, G)}.items():
-        t, a, _ = cosim(plant_fmu, pythonfmu_dist / "VelocityFeedback.fmu", plant_param_dict(V, **extra),
-                        {"g_h": gh, "g_alpha": ga}, ["h_dot", "alpha_dot"], 6000, f"vf_{label}")
+        t, a, _ = cosim(
+            plant_fmu,
+            pythonfmu_dist / "VelocityFeedback.fmu",
+            plant_param_dict(V, **extra),
+            {"g_h": gh, "g_alpha": ga},
+            ["h_dot", "alpha_dot"],
+            6000,
+            f"vf_{label}",
+        )
         measured[label] = envelope_rate(t, a, 2.5)
         K = control.velocity_feedback_gain(gh, ga)
         assert measured[label] == pytest.approx(rates[label], rel=0.05)
@@ -339,12 +364,19 @@ def test_mbb_bounded_and_stabilising_above_flutter_only_with_enough_authority(py
     V = 1.05 * v_flutter
     results = {}
     for u_max in (20.0, 10.0):
-        t, a, u = cosim(plant_fmu, pythonfmu_dist / "MBB.fmu", plant_param_dict(V),
-                        {"V": V, "u_max": u_max, "delta": u_max}, PAPER, 3000, f"mbb{u_max}")
+        t, a, u = cosim(
+            plant_fmu,
+            pythonfmu_dist / "MBB.fmu",
+            plant_param_dict(V),
+            {"V": V, "u_max": u_max, "delta": u_max},
+            PAPER,
+            3000,
+            f"mbb{u_max}",
+        )
         assert np.max(np.abs(u)) <= u_max * (1 + 1e-12)
         results[u_max] = (a, u)
     a, u = results[20.0]
-    assert np.max(np.abs(u)) == pytest.approx(20.0)          # it did saturate
+    assert np.max(np.abs(u)) == pytest.approx(20.0)  # it did saturate
     assert np.max(np.abs(a[-500:])) < 1e-2 * 0.01
     a, u = results[10.0]
     assert np.max(np.abs(a[-500:])) > 10 * 0.01
@@ -360,7 +392,7 @@ def test_mbb_command_law(mode):
         assert np.allclose(u, -2.0 * np.clip(s, -1, 1))
     else:
         assert np.all(u[np.abs(s) <= 1.0] == 0) and np.all(np.abs(u[np.abs(s) > 1.0]) == 2.0)
-    assert control.mbb_command(0.3, 2.0, 0.0, 0) == -2.0          # delta 0: pure bang-bang
+    assert control.mbb_command(0.3, 2.0, 0.0, 0) == -2.0  # delta 0: pure bang-bang
     with pytest.raises(ValueError, match="u_max"):
         control.mbb_command(0.3, 0.0, 1.0, mode)
 
@@ -370,6 +402,7 @@ def test_flc_inference_agrees_with_scikit_fuzzy(monkeypatch):
     built from the same sets and rule table, on a 9 x 9 grid of inputs."""
     skfuzzy = pytest.importorskip("skfuzzy")
     from skfuzzy import control as ctrl
+
     e = np.linspace(-1, 1, 401)
     e1 = ctrl.Antecedent(e, "e1")
     e2 = ctrl.Antecedent(e, "e2")
@@ -377,8 +410,11 @@ def test_flc_inference_agrees_with_scikit_fuzzy(monkeypatch):
     for var in (e1, e2, z):
         for name, c in zip(control.FLC_SETS, control.FLC_CENTRES):
             var[name] = skfuzzy.trimf(var.universe, [c - 0.5, c, c + 0.5])
-    rules = [ctrl.Rule(e1[a] & e2[b], z[control.FLC_SETS[control.FLC_RULES[i, j]]])
-             for i, a in enumerate(control.FLC_SETS) for j, b in enumerate(control.FLC_SETS)]
+    rules = [
+        ctrl.Rule(e1[a] & e2[b], z[control.FLC_SETS[control.FLC_RULES[i, j]]])
+        for i, a in enumerate(control.FLC_SETS)
+        for j, b in enumerate(control.FLC_SETS)
+    ]
     sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
     grid = np.linspace(-0.95, 0.95, 9)
     worst = 0.0
@@ -401,7 +437,7 @@ def test_flc_surface_properties():
     # Along other lines min-max/centroid may dip: measured at most 0.027 (401^2 grid).
     drop = max(np.max(np.maximum.accumulate(r) - r) for r in z)
     assert 0 < drop < 0.03
-    assert control.flc_inference(5.0, 5.0) == pytest.approx(1.0)          # inputs clipped
+    assert control.flc_inference(5.0, 5.0) == pytest.approx(1.0)  # inputs clipped
 
 
 def test_flc_closed_loop_bounded_and_damping(pythonfmu_dist, plant_fmu, v_flutter):
@@ -409,10 +445,17 @@ def test_flc_closed_loop_bounded_and_damping(pythonfmu_dist, plant_fmu, v_flutte
     origin velocity feedback with gains k0 sc3 sc ~ 6) damps the motion; |u| <= sc3."""
     V, extra = v_flutter, {"zeta_beta": 0.02}
     sc = {"sc1": 0.2, "sc2": 0.2, "sc3": 20.0}
-    t, a, u = cosim(plant_fmu, pythonfmu_dist / "FLC.fmu", plant_param_dict(V, alpha_0=0.05, **extra), sc,
-                    ["h_dot", "alpha_dot"], 4000, "flc")
+    t, a, u = cosim(
+        plant_fmu,
+        pythonfmu_dist / "FLC.fmu",
+        plant_param_dict(V, alpha_0=0.05, **extra),
+        sc,
+        ["h_dot", "alpha_dot"],
+        4000,
+        "flc",
+    )
     assert np.max(np.abs(u)) <= 20.0
-    assert np.max(np.abs(u)) > 0.5 * 20.0              # large motion: strongly non-linear
+    assert np.max(np.abs(u)) > 0.5 * 20.0  # large motion: strongly non-linear
     k0 = control.flc_slope()
     plant = model.state_space(V=V, **extra)
     K = control.velocity_feedback_gain(k0 * 20 * 0.2, k0 * 20 * 0.2)
@@ -434,7 +477,7 @@ def logging_slave(fmu: Path, name: str):
     rs = RawSlave(str(fmu), name)
     md, s, messages, cb = rs.md, rs.fmu, rs.log, rs.cb
     s.instantiate(loggingOn=True, callbacks=cb)
-    _CALLBACKS.append(rs)               # callbacks alive until exit, like the master's loggers
+    _CALLBACKS.append(rs)  # callbacks alive until exit, like the master's loggers
     return s, {v.name: v.valueReference for v in md.modelVariables}, messages
 
 
@@ -486,9 +529,9 @@ def test_tunable_velocity_gains_and_a_state_restore_with_other_gains(pythonfmu_d
     f.slave.setReal([f.vr["h_dot"], f.vr["alpha_dot"]], [0.5, -0.25])
     assert f.get(["u"])[0] == -(2.0 * 0.5 + 3.0 * -0.25)
     state = f.slave.getFMUstate()
-    f.set("g_alpha", 7.0)                                 # tunable: takes effect at once
+    f.set("g_alpha", 7.0)  # tunable: takes effect at once
     assert f.get(["u"])[0] == -(2.0 * 0.5 + 7.0 * -0.25)
-    f.slave.setFMUstate(state)                            # the gains come back with the state
+    f.slave.setFMUstate(state)  # the gains come back with the state
     assert f.get(["u"])[0] == -(2.0 * 0.5 + 3.0 * -0.25)
     f.slave.freeFMUstate(state)
     f.close()
@@ -500,11 +543,14 @@ def test_tunable_velocity_gains_and_a_state_restore_with_other_gains(pythonfmu_d
     g.close()
 
 
-@pytest.mark.parametrize("name, bad, match", [
-    ("LQR", "x[3]", "x[3] = nan is not finite"),
-    ("VelocityFeedback", "alpha_dot", "alpha_dot = inf is not finite"),
-    ("VelocityFeedback", "g_h", "g_h = nan is not finite"),
-])
+@pytest.mark.parametrize(
+    "name, bad, match",
+    [
+        ("LQR", "x[3]", "x[3] = nan is not finite"),
+        ("VelocityFeedback", "alpha_dot", "alpha_dot = inf is not finite"),
+        ("VelocityFeedback", "g_h", "g_h = nan is not finite"),
+    ],
+)
 def test_non_finite_input_or_tuned_gain_is_refused_and_named(pythonfmu_dist, name, bad, match):
     """Finiteness is checked on the result only; a failure still names the culprit."""
     s, vr, messages = logging_slave(pythonfmu_dist / f"{name}.fmu", f"nonfinite_{bad}")

@@ -25,6 +25,7 @@ bad value references, parameters as knowns, inputs as unknowns, states as
 knowns in Initialization Mode, non-finite seeds and wrong lengths (FMI 3.0) are
 each refused with fmi2Error/fmi3Error and one log line naming the problem.
 """
+
 from __future__ import annotations
 
 from ctypes import c_double
@@ -62,6 +63,7 @@ OTHER = {"V": 150.0, "x_EA": -0.4, "f_b_distribution": 1, "kussner_alpha_1": 0.4
 @pytest.fixture(scope="module")
 def fmi3_fmu(tmp_path_factory):
     from wingflap.fmus import fmi3 as build_fmi3
+
     built: dict = {}
 
     def get(model: str) -> Path:
@@ -69,6 +71,7 @@ def fmi3_fmu(tmp_path_factory):
             folder = tmp_path_factory.mktemp(f"fmi3_dd_{model}")
             built[model] = build_fmi3.ensure_built(folder, models=[model])[model]
         return built[model]
+
     return get
 
 
@@ -82,12 +85,17 @@ class Inst:
         self.vr = {n: v.valueReference for n, v in self.var.items()}
         self.log: list = []
         iface = self.md.modelExchange if kind == "me" else self.md.coSimulation
-        kw = dict(guid=self.md.guid, unzipDirectory=extract(str(fmu), str(work / f"{kind}{len(list(work.iterdir()))}")),
-                  modelIdentifier=iface.modelIdentifier, instanceName=kind)
+        kw = dict(
+            guid=self.md.guid,
+            unzipDirectory=extract(str(fmu), str(work / f"{kind}{len(list(work.iterdir()))}")),
+            modelIdentifier=iface.modelIdentifier,
+            instanceName=kind,
+        )
         if self.v3:
             self.fmu = (FMU3Model if kind == "me" else FMU3Slave)(**kw)
-            self.fmu.instantiate(loggingOn=True, logMessage=lambda env, st, cat, msg: self.log.append(
-                (int(st), msg.decode())))
+            self.fmu.instantiate(
+                loggingOn=True, logMessage=lambda env, st, cat, msg: self.log.append((int(st), msg.decode()))
+            )
         else:
             self.fmu = (FMU2Model if kind == "me" else FMU2Slave)(**kw)
             cb = fmi2CallbackFunctions()
@@ -100,8 +108,11 @@ class Inst:
         self.nx = self.md.numberOfContinuousStates
         self.states = [d.variable.derivative.name for d in self.md.derivatives]
         self.ders = [d.variable.name for d in self.md.derivatives]
-        self.inputs = [v.name for v in self.md.modelVariables if v.causality == "input"
-                       and v.type in ("Real", "Float64") and getattr(v, "derivative", None) is None]
+        self.inputs = [
+            v.name
+            for v in self.md.modelVariables
+            if v.causality == "input" and v.type in ("Real", "Float64") and getattr(v, "derivative", None) is None
+        ]
         self.outputs = [o.variable.name for o in self.md.outputs]
 
     def set(self, values: dict):
@@ -149,8 +160,9 @@ class Inst:
         return np.array(buf[:])
 
     def dd(self, unknowns, knowns, seed) -> np.ndarray:
-        return np.array(self.fmu.getDirectionalDerivative([self.vr[n] for n in unknowns],
-                                                          [self.vr[n] for n in knowns], list(seed)))
+        return np.array(
+            self.fmu.getDirectionalDerivative([self.vr[n] for n in unknowns], [self.vr[n] for n in knowns], list(seed))
+        )
 
     def jacobian(self, unknowns, knowns) -> np.ndarray:
         """One call per column (unit seed), as a Jacobian-building importer does."""
@@ -181,9 +193,11 @@ def plant_reference(params: dict):
 
 # ----------------------------------------------------------- declared or not
 
+
 def _flags(path: Path) -> dict:
     import xml.etree.ElementTree as ET
     import zipfile
+
     with zipfile.ZipFile(path) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
     out = {}
@@ -211,11 +225,13 @@ def test_a_model_without_them_refuses_with_a_log_line(model, version, native_fmu
     known = m.inputs[0] if m.inputs else out
     msg = m.refused(m.dd, [out], [known], [1.0])
     assert f"{model} does not provide directional derivatives" in msg
-    assert ("providesDirectionalDerivative=false" if version == "2.0" else
-            "providesDirectionalDerivatives = false") in msg
+    assert (
+        "providesDirectionalDerivative=false" if version == "2.0" else "providesDirectionalDerivatives = false"
+    ) in msg
 
 
 # ----------------------------------------------------- the plant: exactness
+
 
 @pytest.mark.parametrize("params", [{}, OTHER], ids=["table1", "other"])
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
@@ -243,6 +259,7 @@ def test_plant_me_jacobian_equals_central_differences_of_the_fmu(version, plant_
 
     def f():
         return np.concatenate([m.dx(), m.getr(m.outputs)])
+
     cols = []
     for j in range(m.nx):
         h = 1e-6 * max(abs(x0[j]), 1e-3)
@@ -272,8 +289,9 @@ def test_plant_me_jacobian_equals_central_differences_of_the_fmu(version, plant_
     fp = m.dx()
     m.set_x(x0 - h * seed)
     fm = m.dx()
-    np.testing.assert_allclose(m.dd(m.ders, m.states, seed), (fp - fm) / (2 * h),
-                               rtol=0, atol=RTOL_FD * np.abs(fp - fm).max() / (2 * h))
+    np.testing.assert_allclose(
+        m.dd(m.ders, m.states, seed), (fp - fm) / (2 * h), rtol=0, atol=RTOL_FD * np.abs(fp - fm).max() / (2 * h)
+    )
 
 
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
@@ -299,7 +317,7 @@ def test_plant_cs_jacobian_after_steps(version, plant_fmu, fmi3_fmu, tmp_path):
         ym = m.getr(m.outputs)
         m.setr([name], [w0[j]])
         fd = (yp - ym) / (2 * h)
-        col = J[len(m.ders):, m.nx + j]
+        col = J[len(m.ders) :, m.nx + j]
         assert np.all(np.abs(col - fd) <= RTOL_FD * max(np.abs(fd).max(), 1e-300)), name
 
 
@@ -308,7 +326,7 @@ def test_plant_in_initialization_mode_inputs_only(version, plant_fmu, fmi3_fmu, 
     m = Inst(plant_fmu if version == "2.0" else fmi3_fmu("WingFlap"), tmp_path, "me")
     m.enter_init(OTHER)
     ref = plant_reference(OTHER)
-    assert_matrix(m.jacobian(m.ders + m.outputs, m.inputs), ref[:, m.nx:])
+    assert_matrix(m.jacobian(m.ders + m.outputs, m.inputs), ref[:, m.nx :])
     msg = m.refused(m.dd, m.outputs, ["state.alpha"], [1.0])
     assert "state.alpha is a continuous state" in msg and "Initialization Mode" in msg
 
@@ -321,22 +339,24 @@ def test_plant_jacobian_sparsity_is_within_the_declared_dependencies(plant_fmu, 
         rows = {o.variable.name: o for o in md.outputs}
         for i, name in enumerate(pm.OUTPUT_NAMES):
             deps = rows[name].dependencies
-            if deps is None:          # no list: every known
+            if deps is None:  # no list: every known
                 continue
             declared = {d.name for d in deps}
             used = {cols[j] for j in np.flatnonzero(J[pm.N_STATES + i])}
             assert used <= declared, (path.name, name, used - declared)
-        for d in md.derivatives:      # no list (FMI 2.0) or every state and input (FMI 3.0)
+        for d in md.derivatives:  # no list (FMI 2.0) or every state and input (FMI 3.0)
             assert d.dependencies is None or {v.name for v in d.dependencies} >= set(cols)
 
 
 # ----------------------------------------------------------------- the laws
 
+
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
 def test_velocity_feedback_is_minus_its_gains(version, native_fmu, fmi3_fmu, tmp_path):
     for kind in ("me", "cs"):
-        m = Inst(native_fmu("VelocityFeedback") if version == "2.0" else fmi3_fmu("VelocityFeedback"),
-                 tmp_path, kind).start({"g_h": 3.5, "g_alpha": -0.25})
+        m = Inst(
+            native_fmu("VelocityFeedback") if version == "2.0" else fmi3_fmu("VelocityFeedback"), tmp_path, kind
+        ).start({"g_h": 3.5, "g_alpha": -0.25})
         m.setr(["h_dot", "alpha_dot"], [0.7, -2.0])
         np.testing.assert_array_equal(m.jacobian(["u"], ["h_dot", "alpha_dot"]), [[-3.5, 0.25]])
 
@@ -350,6 +370,7 @@ def test_lqr_is_minus_k_in_the_band_and_zero_clipped(version, native_fmu, fmi3_f
     K = m.getr(ks)
     # oracle: the numpy design of the same gain (wingflap.physics.control)
     from wingflap.physics import control
+
     K_py = np.ravel(control.lqr_design(pm.parameters()).K10)
     np.testing.assert_allclose(K, K_py, rtol=1e-6, atol=1e-9 * np.abs(K_py).max())
     x_band = 1e-4 * np.ones(10)
@@ -357,7 +378,7 @@ def test_lqr_is_minus_k_in_the_band_and_zero_clipped(version, native_fmu, fmi3_f
     m.setr(xs, x_band)
     J = m.jacobian(["u"] + ks, xs)
     np.testing.assert_array_equal(J[0], -K)
-    assert not J[1:].any()                 # the gains depend on the parameters only
+    assert not J[1:].any()  # the gains depend on the parameters only
     # central differences of u agree (u is linear in the band)
     h = 1e-9
     for j, name in enumerate(xs):
@@ -367,7 +388,7 @@ def test_lqr_is_minus_k_in_the_band_and_zero_clipped(version, native_fmu, fmi3_f
         um = m.getr(["u"])[0]
         m.setr([name], [x_band[j]])
         assert abs((up - um) / (2 * h) + K[j]) <= 1e-6 * np.abs(K).max()
-    x_clip = np.sign(K) * 1.0              # K x = sum |K| >> u_max: u = -u_max, flat
+    x_clip = np.sign(K) * 1.0  # K x = sum |K| >> u_max: u = -u_max, flat
     m.setr(xs, x_clip)
     assert m.getr(["u"])[0] == -0.5
     assert not m.jacobian(["u"], xs).any()
@@ -382,6 +403,7 @@ def test_lqr_unbounded_is_linear_everywhere(native_fmu, tmp_path):
 
 
 # ------------------------------------------------------------- refusals
+
 
 def _fresh(path, tmp_path, kind="me"):
     return Inst(path, tmp_path, kind).start()
@@ -403,8 +425,10 @@ def test_bad_requests_are_refused_with_one_log_line(version, plant_fmu, fmi3_fmu
     assert "with respect to parameters are not provided" in msg
     m = _fresh(path, tmp_path)
     msg = m.refused(m.dd, ["u"], ["w_G"], [1.0])
-    assert msg == (f"{fn}: unknowns[0]: u (value reference {m.vr['u']}) is an input; "
-                   "the unknowns are the outputs and the state derivatives")
+    assert msg == (
+        f"{fn}: unknowns[0]: u (value reference {m.vr['u']}) is an input; "
+        "the unknowns are the outputs and the state derivatives"
+    )
     m = _fresh(path, tmp_path)
     msg = m.refused(m.dd, ["state.h"], ["u"], [1.0])
     assert "state.h" in msg and "continuous state" in msg
@@ -412,7 +436,7 @@ def test_bad_requests_are_refused_with_one_log_line(version, plant_fmu, fmi3_fmu
     msg = m.refused(m.dd, ["L"], ["u"], [float("nan")])
     assert msg == f"{fn}: seed[0] = nan (for u) is not finite"
     m = _fresh(path, tmp_path)
-    msg = m.refused(m.dd, ["L"], ["u", "u"], [1e308, 1e308])     # a repeated known: seeds add up
+    msg = m.refused(m.dd, ["L"], ["u", "u"], [1e308, 1e308])  # a repeated known: seeds add up
     assert "the derivative of L" in msg and "not finite" in msg
 
 
@@ -452,13 +476,14 @@ def test_fmi3_equals_fmi2_bit_for_bit(model, native_fmu, fmi3_fmu, tmp_path):
 
 # ---------------------------------------------------------------- the servo
 
+
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
 def test_actuator_free_closed_form_and_differences(version, native_fmu, fmi3_fmu, tmp_path):
     path = native_fmu("Actuator") if version == "2.0" else fmi3_fmu("Actuator")
     wn, zeta = 120.0, 0.4
     m = Inst(path, tmp_path, "me").start({"omega_n": wn, "zeta": zeta})
     knowns, unknowns = ["state.u", "state.u_dot", "u_c"], ["der(state.u)", "der(state.u_dot)", "u", "u_dot"]
-    ref = np.array([[0, 1, 0], [-wn ** 2, -2 * zeta * wn, wn ** 2], [1, 0, 0], [0, 1, 0]], float)
+    ref = np.array([[0, 1, 0], [-(wn**2), -2 * zeta * wn, wn**2], [1, 0, 0], [0, 1, 0]], float)
     x0, uc = np.array([0.02, -0.5]), 0.3
     m.set_x(x0)
     m.setr(["u_c"], [uc])
@@ -478,12 +503,12 @@ def test_actuator_free_closed_form_and_differences(version, native_fmu, fmi3_fmu
     fp = m.dx()
     m.setr(["u_c"], [uc - 1e-3])
     cols.append((fp - m.dx()) / 2e-3)
-    np.testing.assert_allclose(J[:2], np.array(cols).T, rtol=1e-9, atol=1e-9 * wn ** 2)
+    np.testing.assert_allclose(J[:2], np.array(cols).T, rtol=1e-9, atol=1e-9 * wn**2)
 
 
 def test_actuator_rate_limited_is_constant(native_fmu, tmp_path):
     m = Inst(native_fmu("Actuator"), tmp_path, "cs").start({"u_dot_max": 0.5})
-    m.setr(["u_c"], [10.0])                 # far away: the servo runs at its rate limit
+    m.setr(["u_c"], [10.0])  # far away: the servo runs at its rate limit
     for k in range(20):
         m.fmu.doStep(k * 1e-3, 1e-3)
     assert m.getr(["u_dot"])[0] == 0.5

@@ -2,16 +2,18 @@
 
 Oracles: itertools.product of the written values, scipy.stats.qmc / numpy drawn here
 directly with the same seed, and the values converted by hand (lbf/ft, V_F)."""
+
 from __future__ import annotations
 
 import itertools
 
 import numpy as np
 import pytest
-
 from sweep_text import BASE
+
 from wingflap.cosim import scenario as S
-LBF_FT = 4.4482216152605 / 0.3048      # N/m: the international pound-force and foot, exact by definition
+
+LBF_FT = 4.4482216152605 / 0.3048  # N/m: the international pound-force and foot, exact by definition
 
 
 @pytest.fixture(scope="module")
@@ -26,13 +28,17 @@ def load(tmp_path, dist, sweep, name="d"):
 
 
 def test_grid_is_every_combination_times_the_cases(tmp_path, dist):
-    sc = load(tmp_path, dist, """
+    sc = load(
+        tmp_path,
+        dist,
+        """
 [sweep]
 [sweep.parameters]
 V = { values = ["0.8 V_F", "0.9 V_F", "1.02 V_F"] }
 "load.P_m" = { values = ["0.5 lbf/ft", "1 lbf/ft"], label = "P_m" }
 zeta_beta = { from = 0.01, to = 0.03, num = 3 }
-""")
+""",
+    )
     vs = sc.variants()
     want = list(itertools.product(["open", "closed"], ["0.8", "0.9", "1.02"], [0.5, 1.0], [0.01, 0.02, 0.03]))
     assert len(vs) == len(want) == sc.n_runs() == 36
@@ -49,6 +55,7 @@ zeta_beta = { from = 0.01, to = 0.03, num = 3 }
 @pytest.mark.parametrize("design", ["random", "lhs", "sobol"])
 def test_sampling_designs_are_scipys_points_in_the_ranges(tmp_path, dist, design):
     from scipy.stats import qmc
+
     sweep = f"""
 [sweep]
 design = "{design}"
@@ -60,15 +67,17 @@ V = {{ from = "0.8 V_F", to = "1.1 V_F" }}
 """
     sc = load(tmp_path, dist, sweep)
     rng = np.random.default_rng(7)
-    u = {"random": lambda: rng.random((16, 2)),
-         "lhs": lambda: qmc.LatinHypercube(d=2, rng=rng).random(16),
-         "sobol": lambda: qmc.Sobol(d=2, scramble=True, rng=rng).random(16)}[design]()
+    u = {
+        "random": lambda: rng.random((16, 2)),
+        "lhs": lambda: qmc.LatinHypercube(d=2, rng=rng).random(16),
+        "sobol": lambda: qmc.Sobol(d=2, scramble=True, rng=rng).random(16),
+    }[design]()
     closed = [v for v in sc.variants() if v.case_label == "closed"]
     assert len(closed) == 16
     for v, (a, b) in zip(closed, u):
         assert v.fmus["plant"].parameters["V"] / v.V_F == pytest.approx(0.8 + 0.3 * a, rel=1e-5)
         assert v.fmus["load"].parameters["P_m"] / LBF_FT == pytest.approx(0.5 + 1.5 * b, rel=1e-5)
-    if design == "lhs":     # one sample in each of the 16 strata of each axis
+    if design == "lhs":  # one sample in each of the 16 strata of each axis
         ks = np.array([v.fmus["plant"].parameters["V"] / v.V_F for v in closed])
         assert sorted(np.floor((ks - 0.8) / 0.3 * 16).astype(int)) == list(range(16))
     # same seed, same points
@@ -77,46 +86,82 @@ V = {{ from = "0.8 V_F", to = "1.1 V_F" }}
 
 
 def test_a_table_of_points_runs_as_given(tmp_path, dist):
-    sc = load(tmp_path, dist, """
+    sc = load(
+        tmp_path,
+        dist,
+        """
 [sweep]
 points = [{ V = "0.9 V_F", zeta_beta = 0.01 }, { V = "1.02 V_F", zeta_beta = 0.05 }]
-""")
+""",
+    )
     vs = [v for v in sc.variants() if v.case_label == "open"]
-    assert [(round(v.fmus["plant"].parameters["V"] / v.V_F, 12), v.fmus["plant"].parameters["zeta_beta"])
-            for v in vs] == [(0.9, 0.01), (1.02, 0.05)]
+    assert [
+        (round(v.fmus["plant"].parameters["V"] / v.V_F, 12), v.fmus["plant"].parameters["zeta_beta"]) for v in vs
+    ] == [(0.9, 0.01), (1.02, 0.05)]
 
 
 def test_the_one_parameter_form_still_works(tmp_path, dist):
-    sc = load(tmp_path, dist, """
+    sc = load(
+        tmp_path,
+        dist,
+        """
 [sweep]
 parameter = "V"
 values = ["0.8 V_F", "1.02 V_F"]
-""")
-    assert [v.label for v in sc.variants()] == ["open, V = 0.8 V_F", "open, V = 1.02 V_F",
-                                                 "closed, V = 0.8 V_F", "closed, V = 1.02 V_F"]
+""",
+    )
+    assert [v.label for v in sc.variants()] == [
+        "open, V = 0.8 V_F",
+        "open, V = 1.02 V_F",
+        "closed, V = 0.8 V_F",
+        "closed, V = 1.02 V_F",
+    ]
     assert sc.variants()[1].sweep_text == "1.02 V_F"
 
 
-@pytest.mark.parametrize("sweep, key, words", [
-    ('[sweep]\n[sweep.parameters]\nV = { values = [1.0] }\n"plant.V" = { values = [2.0] }\n',
-     "sweep.parameters.plant.V", "swept twice"),
-    ('[sweep]\n[sweep.parameters]\nzeta_beta = { from = 0.03, to = 0.01, num = 3 }\n',
-     "sweep.parameters.zeta_beta.to", "below from"),
-    ('[sweep]\n[sweep.parameters]\nV = { from = "1.1 V_F", to = "0.9 V_F", num = 3 }\n',
-     "sweep.parameters.V.to", "below from"),
-    ('[sweep]\ndesign = "lhz"\nsamples = 4\n[sweep.parameters]\nV = { from = 1.0, to = 2.0 }\n',
-     "sweep.design", "not one of grid, random, lhs or sobol"),
-    ('[sweep]\n[sweep.parameters]\nV = { from = 1.0, to = 2.0, num = 1000 }\nzeta_beta = { from = 0.0, to = 0.1, num = 1000 }\n',
-     "sweep", "2000000 runs (2 case(s) x 1000000 points) is more than max_runs = 100000"),
-    ('[sweep]\n[sweep.parameters]\nV = { from = 1.0, to = 2.0, nmu = 3 }\n',
-     "sweep.parameters.V.nmu", "closest: num"),
-    ('[sweep]\ndesign = "lhs"\n[sweep.parameters]\nV = { from = 1.0, to = 2.0 }\n',
-     "sweep.samples", "missing"),
-    ('[sweep]\ndesign = "sobol"\nsamples = 8\n[sweep.parameters]\nV = { values = [1.0, 2.0] }\n',
-     "sweep.parameters.V.values", "grid"),
-    ('[sweep]\n[sweep.parameters]\nVV = { values = [1.0] }\n',
-     "sweep.parameters.VV", "closest: V"),
-])
+@pytest.mark.parametrize(
+    "sweep, key, words",
+    [
+        (
+            '[sweep]\n[sweep.parameters]\nV = { values = [1.0] }\n"plant.V" = { values = [2.0] }\n',
+            "sweep.parameters.plant.V",
+            "swept twice",
+        ),
+        (
+            "[sweep]\n[sweep.parameters]\nzeta_beta = { from = 0.03, to = 0.01, num = 3 }\n",
+            "sweep.parameters.zeta_beta.to",
+            "below from",
+        ),
+        (
+            '[sweep]\n[sweep.parameters]\nV = { from = "1.1 V_F", to = "0.9 V_F", num = 3 }\n',
+            "sweep.parameters.V.to",
+            "below from",
+        ),
+        (
+            '[sweep]\ndesign = "lhz"\nsamples = 4\n[sweep.parameters]\nV = { from = 1.0, to = 2.0 }\n',
+            "sweep.design",
+            "not one of grid, random, lhs or sobol",
+        ),
+        (
+            "[sweep]\n[sweep.parameters]\nV = { from = 1.0, to = 2.0, num = 1000 }\n"
+            "zeta_beta = { from = 0.0, to = 0.1, num = 1000 }\n",
+            "sweep",
+            "2000000 runs (2 case(s) x 1000000 points) is more than max_runs = 100000",
+        ),
+        (
+            "[sweep]\n[sweep.parameters]\nV = { from = 1.0, to = 2.0, nmu = 3 }\n",
+            "sweep.parameters.V.nmu",
+            "closest: num",
+        ),
+        ('[sweep]\ndesign = "lhs"\n[sweep.parameters]\nV = { from = 1.0, to = 2.0 }\n', "sweep.samples", "missing"),
+        (
+            '[sweep]\ndesign = "sobol"\nsamples = 8\n[sweep.parameters]\nV = { values = [1.0, 2.0] }\n',
+            "sweep.parameters.V.values",
+            "grid",
+        ),
+        ("[sweep]\n[sweep.parameters]\nVV = { values = [1.0] }\n", "sweep.parameters.VV", "closest: V"),
+    ],
+)
 def test_bad_sweeps_name_the_key(tmp_path, dist, sweep, key, words):
     with pytest.raises(S.ScenarioError) as e:
         load(tmp_path, dist, sweep)
@@ -133,6 +178,7 @@ def test_max_runs_can_be_raised(tmp_path, dist):
 
 def test_the_python_api_takes_the_same_sweep(dist):
     import tomllib
+
     data = tomllib.loads(BASE.format(name="api"))
     data["sweep"] = {"design": "grid", "parameters": {"V": {"from": "0.8 V_F", "to": "1.0 V_F", "num": 3}}}
     sc = S.from_dict(data, dist=dist)

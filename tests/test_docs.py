@@ -14,6 +14,7 @@
 These compare the docs with the code's own output or with the file tree: wiring
 checks of the documentation, no physics.
 """
+
 from __future__ import annotations
 
 import re
@@ -21,8 +22,8 @@ from pathlib import Path
 
 import pytest
 
-from wingflap.fmus import native as build_native
 from wingflap.cosim import format as scenario_format
+from wingflap.fmus import native as build_native
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = REPO / "docs"
@@ -41,14 +42,15 @@ _FENCE = re.compile(r"^```.*?^```", re.S | re.M)
 def _between(text: str, begin: str, end: str) -> str:
     assert begin in text and end in text, f"markers {begin!r} / {end!r} missing"
     i = text.index(begin) + len(begin)
-    return text[i:text.index(end, i)]
+    return text[i : text.index(end, i)]
 
 
 def test_docs_scenarios_page_holds_the_generated_key_table():
     """docs/scenarios.md between its markers is exactly keys_markdown()."""
     text = (DOCS / "scenarios.md").read_text()
-    assert _between(text, KEYS_BEGIN, KEYS_END).strip("\n") == scenario_format.keys_markdown().strip("\n"), \
+    assert _between(text, KEYS_BEGIN, KEYS_END).strip("\n") == scenario_format.keys_markdown().strip("\n"), (
         "docs/scenarios.md's key table is stale: paste wingflap.cosim.format.keys_markdown() between its markers"
+    )
 
 
 @pytest.mark.parametrize("model", build_native.available_models())
@@ -57,15 +59,16 @@ def test_docs_variables_tables_are_current(model):
     text = build_native.docs_file(model).read_text()
     begin = build_native.DOCS_BEGIN.format(model=model)
     end = build_native.DOCS_END.format(model=model)
-    assert _between(text, begin, end).strip("\n") == build_native.variables_markdown(model).strip("\n"), \
-        f"{build_native.docs_file(model).name}: the {model} table is stale: " \
+    assert _between(text, begin, end).strip("\n") == build_native.variables_markdown(model).strip("\n"), (
+        f"{build_native.docs_file(model).name}: the {model} table is stale: "
         "run python3 -m wingflap.fmus.native --update-docs"
+    )
 
 
 def _slug(heading: str) -> str:
     """GitHub's id of a heading: the rendered text, lower case, punctuation dropped,
     spaces as hyphens."""
-    text = re.sub(r"\[([^\]]*)\]\([^)]*\)", r"\1", heading)     # links -> their text
+    text = re.sub(r"\[([^\]]*)\]\([^)]*\)", r"\1", heading)  # links -> their text
     text = text.replace("`", "").strip().lower()
     text = re.sub(r"[^\w\- ]", "", text)
     return text.replace(" ", "-")
@@ -85,7 +88,7 @@ def _anchors(page: Path) -> set:
 
 def _links(page: Path):
     for target in _LINK.findall(_FENCE.sub("", page.read_text())):
-        if re.match(r"^[a-z]+:", target):          # http:, https:, mailto:
+        if re.match(r"^[a-z]+:", target):  # http:, https:, mailto:
             continue
         yield target
 
@@ -113,8 +116,11 @@ def _named_paths(page: Path):
                 yield token
 
 
-@pytest.mark.parametrize("page", sorted(p for p in DOCS.rglob("*.md") if "report" not in p.relative_to(DOCS).parts),
-                         ids=lambda p: str(p.relative_to(REPO)))
+@pytest.mark.parametrize(
+    "page",
+    sorted(p for p in DOCS.rglob("*.md") if "report" not in p.relative_to(DOCS).parts),
+    ids=lambda p: str(p.relative_to(REPO)),
+)
 def test_docs_name_only_existing_repository_paths(page):
     """A path the docs name (a source, a test, a scenario) exists in the checkout."""
     missing = sorted({t for t in _named_paths(page) if not (REPO / t).exists()})

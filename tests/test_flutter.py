@@ -7,6 +7,7 @@ Tolerances: the notes quote ft/s to one decimal (423.6, 421.6, 454.6, 452.1), so
 the Hodges & Pierce ratios are quoted to 4 digits: +-0.5 % as the brief asks, and
 +-0.001 for the last digit where we also check it.
 """
+
 from __future__ import annotations
 
 import json
@@ -33,6 +34,7 @@ def table1():
 
 
 # ----------------------------------------------------------------- Table 1
+
 
 def test_table1_bending_torsion_eigen_and_pk(table1):
     e = onset(table1, "pitch", "eigen")
@@ -63,10 +65,8 @@ def test_table1_flap_mode_crossing_has_tiny_damping(table1):
 
 def test_flutter_speed_returns_the_bending_torsion_crossing(table1):
     assert F.flutter_speed() == pytest.approx(onset(table1, "pitch", "eigen").speed_m_s, abs=1e-4)
-    assert F.flutter_speed(mode=None) == pytest.approx(onset(table1, "flap", "eigen").speed_m_s,
-                                                       abs=1e-4)
-    assert F.flutter_speed(method="pk") == pytest.approx(onset(table1, "pitch", "pk").speed_m_s,
-                                                         abs=1e-4)
+    assert F.flutter_speed(mode=None) == pytest.approx(onset(table1, "flap", "eigen").speed_m_s, abs=1e-4)
+    assert F.flutter_speed(method="pk") == pytest.approx(onset(table1, "pitch", "pk").speed_m_s, abs=1e-4)
 
 
 def test_flutter_speed_resolves_0_01_ft_s():
@@ -74,8 +74,10 @@ def test_flutter_speed_resolves_0_01_ft_s():
     p = model.parameters()
     Vf = F.flutter_speed(p)
     dV = 0.005 * 0.3048
-    re = [max(np.linalg.eigvals(F.state_matrix(p, V)).real[
-        np.abs(np.linalg.eigvals(F.state_matrix(p, V)).imag) < 60]) for V in (Vf - dV, Vf + dV)]
+    re = [
+        max(np.linalg.eigvals(F.state_matrix(p, V)).real[np.abs(np.linalg.eigvals(F.state_matrix(p, V)).imag) < 60])
+        for V in (Vf - dV, Vf + dV)
+    ]
     assert re[0] < 0 < re[1]
 
 
@@ -116,13 +118,14 @@ def test_pk_with_the_jones_fit_equals_the_time_domain_eigenvalues():
 def test_theodorsen_function_limits():
     C = F.theodorsen(np.array([0.0, 1e-8, 0.1, 1.0, 1e4]))
     assert C[0] == 1 and abs(C[1] - 1) < 1e-6
-    assert abs(C[-1] - 0.5) < 1e-4                      # C(inf) = 1/2
+    assert abs(C[-1] - 0.5) < 1e-4  # C(inf) = 1/2
     # tabulated (Bisplinghoff-Ashley-Halfman Table 5-1): k = 0.1: 0.832 - 0.172 i; k = 1: 0.539 - 0.100 i
     assert C[2] == pytest.approx(0.832 - 0.172j, abs=1.5e-3)
     assert C[3] == pytest.approx(0.539 - 0.100j, abs=1.5e-3)
 
 
 # ------------------------------------------------------- Hodges & Pierce 2-DOF
+
 
 def hodges_pierce(b=0.5, rho=1.225, omega_alpha=60.0, wagner=None):
     """mu = 20, a = -0.2, x_alpha = 0.1, r^2 = 0.24, omega_h/omega_alpha = 0.4, set
@@ -135,24 +138,35 @@ def hodges_pierce(b=0.5, rho=1.225, omega_alpha=60.0, wagner=None):
     m = mu * math.pi * rho * b * b
     I_a = r2 * m * b * b
     I_b = 1e-6 * I_a
-    p = dict(b=b, rho=rho, x_EA=a, c=1 - a, m=m, S_alpha=x_a * m * b, I_alpha=I_a,
-             K_alpha=I_a * omega_alpha**2, K_h=m * (0.4 * omega_alpha) ** 2,
-             S_beta=0.0, I_beta=I_b, K_beta=I_b * (100 * omega_alpha) ** 2)
+    p = dict(
+        b=b,
+        rho=rho,
+        x_EA=a,
+        c=1 - a,
+        m=m,
+        S_alpha=x_a * m * b,
+        I_alpha=I_a,
+        K_alpha=I_a * omega_alpha**2,
+        K_h=m * (0.4 * omega_alpha) ** 2,
+        S_beta=0.0,
+        I_beta=I_b,
+        K_beta=I_b * (100 * omega_alpha) ** 2,
+    )
     p.update(wagner or {})
     return p, b * omega_alpha
 
 
-R_T_JONES = {"wagner_alpha_1": 0.165, "wagner_beta_1": 0.0455,
-             "wagner_alpha_2": 0.335, "wagner_beta_2": 0.300}
+R_T_JONES = {"wagner_alpha_1": 0.165, "wagner_beta_1": 0.0455, "wagner_alpha_2": 0.335, "wagner_beta_2": 0.300}
 
 
-@pytest.mark.parametrize("wagner, method, expected", [
-    (None, "eigen", 2.154), (R_T_JONES, "eigen", 2.170), (None, "pk", 2.184)])
+@pytest.mark.parametrize(
+    "wagner, method, expected", [(None, "eigen", 2.154), (R_T_JONES, "eigen", 2.170), (None, "pk", 2.184)]
+)
 def test_hodges_pierce(wagner, method, expected):
     p, ref = hodges_pierce(wagner=wagner)
     ratio = F.flutter_speed(p, method=method) / ref
     assert ratio == pytest.approx(expected, rel=0.005)
-    assert ratio == pytest.approx(expected, abs=0.001)    # the quoted last digit
+    assert ratio == pytest.approx(expected, abs=0.001)  # the quoted last digit
 
 
 def test_hodges_pierce_is_dimensionless_and_the_flap_does_not_matter():
@@ -174,6 +188,7 @@ def test_hodges_pierce_divergence_is_the_analytic_one():
 
 # ------------------------------------------------------------ time response
 
+
 @pytest.mark.parametrize("factor", [0.95, 1.05])
 def test_open_loop_envelope_grows_at_the_eigenvalue_rate(factor):
     """Simulate from a pitch disturbance at 0.95 and 1.05 V_F and fit the late
@@ -186,12 +201,12 @@ def test_open_loop_envelope_grows_at_the_eigenvalue_rate(factor):
     p = model.parameters(base, V=factor * Vf, alpha_0=math.radians(1.0))
     plant = model.state_space(p)
     lam = np.linalg.eigvals(plant.A[:8, :8])
-    band = lam[(lam.imag > 20) & (lam.imag < 60)]           # plunge and pitch branches
+    band = lam[(lam.imag > 20) & (lam.imag < 60)]  # plunge and pitch branches
     crit = band[np.argmax(band.real)]
     dt, T = 0.004, 16.0
     t, X, Y = model.simulate(plant, dt, np.zeros((int(T / dt), 3)))
     alpha = X[:, 1]
-    late = t > 6.0     # the other branch decays >= 0.8/s faster: < 1 % left by then
+    late = t > 6.0  # the other branch decays >= 0.8/s faster: < 1 % left by then
     a, tt = alpha[late], t[late]
     peaks = np.nonzero((a[1:-1] > a[:-2]) & (a[1:-1] >= a[2:]) & (a[1:-1] > 0))[0] + 1
     rate = np.polyfit(tt[peaks], np.log(a[peaks]), 1)[0]
@@ -200,6 +215,7 @@ def test_open_loop_envelope_grows_at_the_eigenvalue_rate(factor):
 
 
 # ---------------------------------------------------------------------- CLI
+
 
 def test_cli_json(capsys):
     assert cli_flutter.main(["--json", "--method", "eigen"]) == 0
@@ -230,6 +246,7 @@ def test_cli_bad_value_is_named(capsys):
 
 def test_cli_through_wingflap_command(capsys, tmp_path):
     from wingflap.cli import main as cli
+
     png = tmp_path / "vg.png"
     assert cli.main(["flutter", "--method", "eigen", "--plot", str(png)]) == 0
     out = capsys.readouterr().out

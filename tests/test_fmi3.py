@@ -20,6 +20,7 @@ Oracles and what is only wiring:
 Each model's settings are its declaration's [test] table: a new model folder
 is tested with no edit here.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -44,9 +45,10 @@ TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"
 FMUSIM = TOOLS / "fmusim"
 needs_fmusim = pytest.mark.skipif(not FMUSIM.is_file(), reason=f"no {FMUSIM} (the independent FMI hosts)")
 
-H = 1e-3            # communication step (s)
+H = 1e-3  # communication step (s)
 N_STEPS = 300
-OMEGA = 2 * math.pi * 3.0   # inputs a + b sin(OMEGA t)
+OMEGA = 2 * math.pi * 3.0  # inputs a + b sin(OMEGA t)
+
 
 def settings(model: str) -> dict:
     """The model's test settings, from its declaration's [test] table
@@ -58,14 +60,17 @@ def settings(model: str) -> dict:
     t = d.test
     inputs = t.get("inputs")
     if inputs is None:
-        inputs = {v.name: (v.start, 0.1 * max(1.0, abs(v.start))) for v in d.by_causality("input")
-                  if v.type == "Real"}
+        inputs = {v.name: (v.start, 0.1 * max(1.0, abs(v.start))) for v in d.by_causality("input") if v.type == "Real"}
     tune = t.get("tune")
-    return dict(params=dict(t.get("parameters", {})), inputs={k: tuple(v) for k, v in inputs.items()},
-                tune=tuple(tune) if tune else None)
+    return dict(
+        params=dict(t.get("parameters", {})),
+        inputs={k: tuple(v) for k, v in inputs.items()},
+        tune=tuple(tune) if tune else None,
+    )
 
 
 # ------------------------------------------------------------------ builds
+
 
 @pytest.fixture(scope="session")
 def fmi3_fmu(tmp_path_factory):
@@ -77,6 +82,7 @@ def fmi3_fmu(tmp_path_factory):
             folder = tmp_path_factory.mktemp(f"fmi3_{model}")
             built[model] = build_fmi3.ensure_built(folder, models=[model])[model]
         return built[model]
+
     return get
 
 
@@ -94,10 +100,12 @@ def both(native_fmu, fmi3_fmu):
 
 def md_of(path):
     from fmpy import read_model_description
+
     return read_model_description(str(path))
 
 
 # ---------------------------------------------------------------- validity
+
 
 @pytest.mark.parametrize("model", MODELS)
 def test_model_description_is_valid_and_keeps_the_fmi2_interface(both, model):
@@ -115,8 +123,14 @@ def test_model_description_is_valid_and_keeps_the_fmi2_interface(both, model):
     types = {"Real": "Float64", "Integer": "Int32"}
     for v in md2.modelVariables:
         w = v3[v.name]
-        assert (w.valueReference, w.causality, w.variability, w.type, w.unit, w.start) == \
-               (v.valueReference, v.causality, v.variability, types[v.type], v.unit, v.start), v.name
+        assert (w.valueReference, w.causality, w.variability, w.type, w.unit, w.start) == (
+            v.valueReference,
+            v.causality,
+            v.variability,
+            types[v.type],
+            v.unit,
+            v.start,
+        ), v.name
     extra = {n: v for n, v in v3.items() if n not in {v.name for v in md2.modelVariables}}
     assert extra.pop("time").causality == "independent"
     d = decl.declaration(model)
@@ -137,11 +151,11 @@ def test_model_description_is_valid_and_keeps_the_fmi2_interface(both, model):
         if u.name in u2:
             b2, b3 = u2[u.name].baseUnit, u.baseUnit
             assert all(getattr(b2, k, 0) == getattr(b3, k, 0) for k in ("kg", "m", "s", "rad"))
-            assert [(x.name, x.factor) for x in u.displayUnits] == \
-                   [(x.name, x.factor) for x in u2[u.name].displayUnits]
+            assert [(x.name, x.factor) for x in u.displayUnits] == [(x.name, x.factor) for x in u2[u.name].displayUnits]
 
 
 # ------------------------------------------------------- CS: FMI 3 == FMI 2
+
 
 def _cs_run(cls, path, model: str):
     """A fixed CS run through wingflap.fmi.adapter (Fmu2Slave or Fmu3Slave: the
@@ -162,14 +176,19 @@ def _cs_run(cls, path, model: str):
             v = info.variables[name]
             assert s.set_value(v.value_reference, v.type, value) == 0, (name, s.log)
         assert s.enter_initialization_mode() == 0 and s.exit_initialization_mode() == 0, s.log
-        reads = [v.valueReference for v in md.modelVariables
-                 if v.causality in ("output", "calculatedParameter", "local") and v.type in ("Real", "Float64")
-                 and not v.name.startswith("event_indicator")]
+        reads = [
+            v.valueReference
+            for v in md.modelVariables
+            if v.causality in ("output", "calculatedParameter", "local")
+            and v.type in ("Real", "Float64")
+            and not v.name.startswith("event_indicator")
+        ]
         names = list(st["inputs"])
         n = len(names)
         in_vr = (ctypes.c_uint * max(1, n))(*[info.variables[x].value_reference for x in names])
-        der_vr = (ctypes.c_uint * max(1, n))(*[info.input_derivative_vrs.get(x, info.variables[x].value_reference)
-                                               for x in names])
+        der_vr = (ctypes.c_uint * max(1, n))(
+            *[info.input_derivative_vrs.get(x, info.variables[x].value_reference) for x in names]
+        )
         order = (ctypes.c_int * max(1, n))(*([1] * n))
         interpolates = info.can_interpolate_inputs
         rows = []
@@ -210,6 +229,7 @@ def test_fmi3_cs_equals_fmi2_cs(both, model):
 
 # ------------------------------------------------------------ fmpy, fmusim
 
+
 def _start_values(model):
     st = settings(model)
     return {**st["params"], **{k: a for k, (a, _) in st["inputs"].items()}}
@@ -217,7 +237,7 @@ def _start_values(model):
 
 STOP = 0.3
 RTOL_SOLVER = 1e-10
-ME_TOL = 1e-6        # ME (CVODE at RTOL_SOLVER) vs the exact CS step, relative to max(1, |y|)
+ME_TOL = 1e-6  # ME (CVODE at RTOL_SOLVER) vs the exact CS step, relative to max(1, |y|)
 
 
 def _compare(ref, other, names, tol, what):
@@ -246,22 +266,46 @@ def test_fmpy_simulates_fmi3_cs_and_me(both, model):
     if md_of(f3).modelExchange is None:
         assert md_of(f2).modelExchange is None
         return
-    me = fmpy.simulate_fmu(str(f3), fmi_type="ModelExchange", solver="CVode", relative_tolerance=RTOL_SOLVER,
-                           stop_time=STOP, output_interval=0.01, start_values=sv)
+    me = fmpy.simulate_fmu(
+        str(f3),
+        fmi_type="ModelExchange",
+        solver="CVode",
+        relative_tolerance=RTOL_SOLVER,
+        stop_time=STOP,
+        output_interval=0.01,
+        start_values=sv,
+    )
     idx = _at_points(me["time"], r2["time"])
     _compare(r2, {n: me[n][idx] for n in names}, names, ME_TOL, "FMI 3.0 ME vs FMI 2.0 CS")
 
 
 def _fmusim(fmu, interface, out, model, tmp):
-    cmd = [str(FMUSIM), "--interface-type", interface, "--solver", "cvode", "--stop-time", str(STOP),
-           "--output-interval", "0.01",
-           "--tolerance", str(RTOL_SOLVER), "--log-file", str(tmp / f"{interface}.log"), "--output-file", str(out)]
+    cmd = [
+        str(FMUSIM),
+        "--interface-type",
+        interface,
+        "--solver",
+        "cvode",
+        "--stop-time",
+        str(STOP),
+        "--output-interval",
+        "0.01",
+        "--tolerance",
+        str(RTOL_SOLVER),
+        "--log-file",
+        str(tmp / f"{interface}.log"),
+        "--output-file",
+        str(out),
+    ]
     for k, v in _start_values(model).items():
         cmd += ["--start-value", k, repr(v)]
     r = subprocess.run(cmd + [str(fmu)], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, f"fmusim {interface} failed (rc {r.returncode}):\n{r.stdout}{r.stderr}" \
-                              f"{(tmp / f'{interface}.log').read_text() if (tmp / f'{interface}.log').exists() else ''}"
+    assert r.returncode == 0, (
+        f"fmusim {interface} failed (rc {r.returncode}):\n{r.stdout}{r.stderr}"
+        f"{(tmp / f'{interface}.log').read_text() if (tmp / f'{interface}.log').exists() else ''}"
+    )
     import csv
+
     with open(out, newline="") as fh:
         rows = list(csv.reader(fh))
     data = np.array(rows[1:], dtype=float)
@@ -288,8 +332,14 @@ def test_fmusim_runs_fmi3_cs_and_me(both, model, tmp_path):
     import fmpy
 
     f2, f3 = both(model)
-    ref = fmpy.simulate_fmu(str(f2), fmi_type="CoSimulation", stop_time=STOP, step_size=0.01,
-                            output_interval=0.01, start_values=_start_values(model))
+    ref = fmpy.simulate_fmu(
+        str(f2),
+        fmi_type="CoSimulation",
+        stop_time=STOP,
+        step_size=0.01,
+        output_interval=0.01,
+        start_values=_start_values(model),
+    )
     names = [n for n in ref.dtype.names if n != "time"]
     cs = _fmusim(f3, "cs", tmp_path / "cs.csv", model, tmp_path)
     assert len(cs["time"]) == len(ref) and np.allclose(cs["time"], ref["time"], rtol=0, atol=1e-12)
@@ -308,12 +358,17 @@ LOOP = {
     "record": ["plant.h", "plant.alpha", "plant.beta", "plant.u", "plant.f_b", "ctrl.u"],
     "master": {"stop": 1.0, "step": 1e-3},
     "parameters": {"V": "0.98 V_F", "zeta_beta": 0.02},
-    "fmu": {"plant": {"fmu": "WingFlap", "parameters": {"alpha_0": 0.01}},
-            "ctrl": {"fmu": "VelocityFeedback", "parameters": {"g_h": 10.0, "g_alpha": 8.0}},
-            "load": {"fmu": "Disturbance", "parameters": {"kind": 1, "P_m": 50.0, "t_p": 0.2, "r": 1.5}}},
-    "connection": [{"from": "plant.h_dot", "to": "ctrl.h_dot"}, {"from": "plant.alpha_dot", "to": "ctrl.alpha_dot"},
-                   {"from": "ctrl.u", "to": "plant.u"},
-                   {"from": "load.f_b", "to": "plant.f_b", "derivative": "load.f_b_dot"}],
+    "fmu": {
+        "plant": {"fmu": "WingFlap", "parameters": {"alpha_0": 0.01}},
+        "ctrl": {"fmu": "VelocityFeedback", "parameters": {"g_h": 10.0, "g_alpha": 8.0}},
+        "load": {"fmu": "Disturbance", "parameters": {"kind": 1, "P_m": 50.0, "t_p": 0.2, "r": 1.5}},
+    },
+    "connection": [
+        {"from": "plant.h_dot", "to": "ctrl.h_dot"},
+        {"from": "plant.alpha_dot", "to": "ctrl.alpha_dot"},
+        {"from": "ctrl.u", "to": "plant.u"},
+        {"from": "load.f_b", "to": "plant.f_b", "derivative": "load.f_b_dot"},
+    ],
 }
 
 
@@ -339,12 +394,15 @@ def test_master_runs_fmi3_fmus_and_equals_fmi2(both, tmp_path):
     in the compiled loop (FMI 3.0 through the trampolines) and in the Python
     loop (wiring: one model code, the loops make the same calls)."""
     ref = master.run(_scenario(tmp_path, both, {}), plot=False)
-    assert np.all(np.isfinite(ref.data)) and np.max(np.abs(ref.data[:, 1])) > 1e-3   # alpha moves
-    for fl in ({"plant": "fmi3", "ctrl": "fmi3"}, {"plant": "fmi3", "ctrl": "fmi3", "load": "fmi3"},
-               {"ctrl": "fmi3"}, {"load": "fmi3"}):
+    assert np.all(np.isfinite(ref.data)) and np.max(np.abs(ref.data[:, 1])) > 1e-3  # alpha moves
+    for fl in (
+        {"plant": "fmi3", "ctrl": "fmi3"},
+        {"plant": "fmi3", "ctrl": "fmi3", "load": "fmi3"},
+        {"ctrl": "fmi3"},
+        {"load": "fmi3"},
+    ):
         sc = _scenario(tmp_path, both, fl)
-        assert {k: i.model.fmi_version for k, i in sc.fmus.items()} == \
-               {k: "3.0" if k in fl else "2.0" for k in sc.fmus}
+        assert {k: i.model.fmi_version for k, i in sc.fmus.items()} == {k: "3.0" if k in fl else "2.0" for k in sc.fmus}
         for loop in ("native", "python"):
             res = master.run(sc, plot=False, loop=loop)
             assert res.metrics["loop"] == loop and res.names == ref.names
@@ -356,23 +414,33 @@ def test_master_names_the_fmi3_call_that_failed(both, tmp_path, loop):
     """An FMU error names the FMI 3.0 call and quotes the FMU's message: a refused
     parameter at initialisation; an output that overflows during the loop (the
     compiled loop's trampolines pass the fmi3Status on)."""
-    d = {**LOOP, "parameters": {"V": 100.0},     # absolute: V_F of a refused plant is not computed
-         "fmu": {**LOOP["fmu"], "plant": {"fmu": "WingFlap", "flavour": "fmi3", "parameters": {"I_alpha": -1.0}}}}
-    _scenario(tmp_path, both, {})                # the dist/ folder
+    d = {
+        **LOOP,
+        "parameters": {"V": 100.0},  # absolute: V_F of a refused plant is not computed
+        "fmu": {**LOOP["fmu"], "plant": {"fmu": "WingFlap", "flavour": "fmi3", "parameters": {"I_alpha": -1.0}}},
+    }
+    _scenario(tmp_path, both, {})  # the dist/ folder
     with pytest.raises(master.RunError) as e:
         master.run(S.from_dict(d, dist=tmp_path / "dist"), plot=False, loop=loop)
     assert "plant: fmi3ExitInitializationMode returned Error" in str(e.value)
     assert "parameter I_alpha = -1.0 must be > 0" in str(e.value)
-    d = {**LOOP, "fmu": {**LOOP["fmu"], "ctrl": {"fmu": "VelocityFeedback", "flavour": "fmi3",
-                                                 "parameters": {"g_h": 1e308, "g_alpha": 1e308}}}}
+    d = {
+        **LOOP,
+        "fmu": {
+            **LOOP["fmu"],
+            "ctrl": {"fmu": "VelocityFeedback", "flavour": "fmi3", "parameters": {"g_h": 1e308, "g_alpha": 1e308}},
+        },
+    }
     with pytest.raises(master.RunError) as e:
         master.run(S.from_dict(d, dist=tmp_path / "dist"), plot=False, loop=loop)
     assert "ctrl: fmi3GetFloat64 returned Error at t = " in str(e.value)
-    assert "fmi3GetFloat64: u = -inf is not finite" in str(e.value) or \
-           "fmi3GetFloat64: u = inf is not finite" in str(e.value)
+    assert "fmi3GetFloat64: u = -inf is not finite" in str(e.value) or "fmi3GetFloat64: u = inf is not finite" in str(
+        e.value
+    )
 
 
 # ----------------------------------------------------------- bad values
+
 
 class _Raw3:
     """An FMI 3.0 instance through fmpy's raw entry points, its log as (status, message)."""
@@ -385,8 +453,12 @@ class _Raw3:
         self.md = md
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         cls = FMU3Model if me else FMU3Slave
-        self.fmu = cls(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
-                       instanceName="raw3")
+        self.fmu = cls(
+            guid=md.guid,
+            unzipDirectory=extract(str(path)),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName="raw3",
+        )
         self.log = []
         self.fmu.instantiate(logMessage=lambda env, status, cat, msg: self.log.append((status, msg.decode())))
         self.f = self.fmu._functions
@@ -394,8 +466,8 @@ class _Raw3:
 
     def set(self, name, value):
         from fmpy.fmi3 import fmi3Float64, fmi3ValueReference
-        return self.f["fmi3SetFloat64"](self.c, (fmi3ValueReference * 1)(self.vr[name]), 1,
-                                        (fmi3Float64 * 1)(value), 1)
+
+        return self.f["fmi3SetFloat64"](self.c, (fmi3ValueReference * 1)(self.vr[name]), 1, (fmi3Float64 * 1)(value), 1)
 
     def close(self):
         self.f["fmi3FreeInstance"](self.c)
@@ -462,8 +534,9 @@ def test_fmu_state_round_trip_continues_bit_exactly(both):
         def run(t0, n):
             ys = []
             for k in range(n):
-                assert f["fmi3DoStep"](c, t0 + k * H, H, True, *[ctypes.byref(x) for x in flags],
-                                       ctypes.byref(last)) == 0
+                assert (
+                    f["fmi3DoStep"](c, t0 + k * H, H, True, *[ctypes.byref(x) for x in flags], ctypes.byref(last)) == 0
+                )
                 y = (fmi3Float64 * 4)()
                 assert f["fmi3GetFloat64"](c, vrs, 4, y, 4) == 0
                 ys.append(list(y))

@@ -7,6 +7,7 @@ variable for variable), and HTML parsers (lxml's XML parser: the page is well-fo
 lxml.html; html5lib, the WHATWG parsing algorithm, where installed). fmpy's own
 validation of each FMU must still pass with the page inside.
 """
+
 from __future__ import annotations
 
 import math
@@ -66,7 +67,7 @@ def test_every_fmu_carries_a_valid_self_contained_page(fmus, version):
     for model in MODELS:
         page = read_page(fmus[version, model])
         assert page.startswith("<!DOCTYPE html>\n")
-        root = etree.fromstring(page.split("\n", 1)[1].encode())     # well-formed (polyglot) markup
+        root = etree.fromstring(page.split("\n", 1)[1].encode())  # well-formed (polyglot) markup
         assert root.tag == "html" and root.get("lang") == "en"
         assert [c.tag for c in root] == ["head", "body"]
         head = root.find("head")
@@ -77,11 +78,16 @@ def test_every_fmu_carries_a_valid_self_contained_page(fmus, version):
         assert not doc.xpath("//script | //link | //img | //iframe | //object | //embed")
         assert not doc.xpath("//@src | //@href[not(starts-with(., '#'))]")
         assert doc.xpath("string(//tr[th='FMI version']/td)") == version
-        assert "Librescu" in doc.xpath("string(//ol)")          # the reference
+        assert "Librescu" in doc.xpath("string(//ol)")  # the reference
         platforms = doc.xpath("string(//tr[th='platforms (binaries/)']/td)").split(", ")
         with zipfile.ZipFile(fmus[version, model]) as z:
-            shipped = sorted({n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")
-                              and n.count("/") == 2 and not n.endswith("/")})
+            shipped = sorted(
+                {
+                    n.split("/")[1]
+                    for n in z.namelist()
+                    if n.startswith("binaries/") and n.count("/") == 2 and not n.endswith("/")
+                }
+            )
         assert platforms == shipped
 
 
@@ -114,8 +120,14 @@ def test_page_agrees_with_the_model_description_read_by_fmpy(fmus, version):
         assert set(rows) == {v.name for v in md.modelVariables}, model
         for v in md.modelVariables:
             row = rows[v.name]
-            got = (int(row["vr"]), row["causality"], row["variability"], row["type"], row["unit"] or None,
-                   row["description"])
+            got = (
+                int(row["vr"]),
+                row["causality"],
+                row["variability"],
+                row["type"],
+                row["unit"] or None,
+                row["description"],
+            )
             want = (v.valueReference, v.causality, v.variability, v.type, v.unit, v.description or "")
             assert got == want, (model, v.name)
             assert same_number(row["start"], v.start), (model, v.name, row["start"], v.start)

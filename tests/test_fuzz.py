@@ -21,6 +21,7 @@ checking, fuzzing).
   fmi2DeSerializeFMUstate with arbitrary bytes.  The generic bad-value
   cases of every model are in tests/test_native_robustness.py.
 """
+
 from __future__ import annotations
 
 import importlib.util
@@ -34,9 +35,9 @@ from pathlib import Path
 import pytest
 from raw_fmi import RawSlave
 
+from wingflap import declarations as decl
 from wingflap.fmus import native as build_native
 from wingflap.physics import model
-from wingflap import declarations as decl
 
 HERE = Path(__file__).resolve().parent
 _spec = importlib.util.spec_from_file_location("fuzzbuild", HERE / "fuzz" / "fuzzbuild.py")
@@ -46,9 +47,8 @@ _spec.loader.exec_module(fuzzbuild)
 fmi2OK, fmi2Warning, fmi2Discard, fmi2Error = range(4)
 H = 1e-3
 MODELS = build_native.available_models()
-FUZZ_SECONDS = 3     # libFuzzer's -max_total_time per model
-BAD_REALS = {"zero": 0.0, "negative": -1.0, "nan": math.nan, "+inf": math.inf, "-inf": -math.inf,
-             "huge": 1e300}
+FUZZ_SECONDS = 3  # libFuzzer's -max_total_time per model
+BAD_REALS = {"zero": 0.0, "negative": -1.0, "nan": math.nan, "+inf": math.inf, "-inf": -math.inf, "huge": 1e300}
 PARAMETERS = [v for v in decl.by_causality("parameter")]
 PARAM_CASES = [(v.name, label) for v in PARAMETERS if v.type == "Real" for label in BAD_REALS]
 PARAM_CASES += [(v.name, label) for v in PARAMETERS if v.type == "Integer" for label in ("2", "-1", "1")]
@@ -67,6 +67,7 @@ def bad_value(name: str, label: str):
 
 # --------------------------------------------------------------- the child
 
+
 def child(fmu_path: str) -> None:
     from fmpy.fmi1 import FMICallException
 
@@ -84,14 +85,17 @@ def child(fmu_path: str) -> None:
             except FMICallException as e:
                 return dict(failed_at=label, status=int(e.status), messages=[m for s, m in log if s >= 2])
         y = slave.getReal(outputs)
-        return dict(failed_at=None, status=0, finite=all(math.isfinite(x) for x in y),
-                    messages=[m for s, m in log if s >= 2])
+        return dict(
+            failed_at=None, status=0, finite=all(math.isfinite(x) for x in y), messages=[m for s, m in log if s >= 2]
+        )
 
     def fresh(stop=None):
         slave.instantiate(callbacks=cb)
-        return [("setupExperiment", lambda: slave.setupExperiment(startTime=0.0, stopTime=stop)),
-                ("enterInitializationMode", slave.enterInitializationMode),
-                ("exitInitializationMode", slave.exitInitializationMode)]
+        return [
+            ("setupExperiment", lambda: slave.setupExperiment(startTime=0.0, stopTime=stop)),
+            ("enterInitializationMode", slave.enterInitializationMode),
+            ("exitInitializationMode", slave.exitInitializationMode),
+        ]
 
     def step(t, h):
         return ("doStep", lambda: slave.doStep(t, h))
@@ -100,8 +104,11 @@ def child(fmu_path: str) -> None:
     for name, label in PARAM_CASES:
         value = bad_value(name, label)
         is_int = isinstance(value, int)
-        setter = (lambda: slave.setInteger([vrs[name]], [value])) if is_int else \
-                 (lambda: slave.setReal([vrs[name]], [value]))
+        setter = (
+            (lambda: slave.setInteger([vrs[name]], [value]))
+            if is_int
+            else (lambda: slave.setReal([vrs[name]], [value]))
+        )
         init = fresh()
         results["parameters"][f"{name}={label}"] = attempt([("set", setter), *init, step(0.0, H), step(H, H)])
         slave.fmi2FreeInstance(slave.component)
@@ -109,7 +116,8 @@ def child(fmu_path: str) -> None:
         init = fresh()
         value = BAD_REALS[label]
         results["inputs"][f"{name}={label}"] = attempt(
-            [*init, step(0.0, H), ("set", lambda: slave.setReal([vrs[name]], [value])), step(H, H)])
+            [*init, step(0.0, H), ("set", lambda: slave.setReal([vrs[name]], [value])), step(H, H)]
+        )
         slave.fmi2FreeInstance(slave.component)
     step_calls = {
         "zero": [step(0.0, H), step(H, 0.0)],
@@ -182,9 +190,14 @@ def test_bad_step(bad, label):
 
 # ----------------------------------------------------------------- valgrind
 
-VALGRIND = ["valgrind", "--error-exitcode=99", "--leak-check=full",
-            "--errors-for-leak-kinds=definite,indirect,possible",
-            "--show-leak-kinds=definite,indirect,possible", "-q"]
+VALGRIND = [
+    "valgrind",
+    "--error-exitcode=99",
+    "--leak-check=full",
+    "--errors-for-leak-kinds=definite,indirect,possible",
+    "--show-leak-kinds=definite,indirect,possible",
+    "-q",
+]
 needs_valgrind = pytest.mark.skipif(not shutil.which("valgrind"), reason="valgrind not installed")
 
 
@@ -205,15 +218,26 @@ def test_valgrind_host_lifecycle(native_fmu, name, tmp_path):
     others (every call path of a run, in a few seconds)."""
     from wingflap.check import checks as check
     from wingflap.fmi import host
+
     fmu = built(native_fmu, name)
     unpacked = fuzzbuild.unpack(fmu, tmp_path / "fmu")
     spec = tmp_path / f"{name}.spec"
-    spec.write_text(host.spec_text(unpacked, check.model_description(fmu),
-                                   stop=0.2 if name == decl.PLANT else 0.05, state=None, wiggle=True,
-                                   rounds=1, instances=1, together=2))
+    spec.write_text(
+        host.spec_text(
+            unpacked,
+            check.model_description(fmu),
+            stop=0.2 if name == decl.PLANT else 0.05,
+            state=None,
+            wiggle=True,
+            rounds=1,
+            instances=1,
+            together=2,
+        )
+    )
     host = check.build_host(tmp_path)
-    p = subprocess.run([*VALGRIND, str(host), str(spec)], capture_output=True, text=True, timeout=300,
-                       env=check.portable_env())
+    p = subprocess.run(
+        [*VALGRIND, str(host), str(spec)], capture_output=True, text=True, timeout=300, env=check.portable_env()
+    )
     assert p.returncode == 0, f"exit {p.returncode}\n{p.stdout[-2000:]}\n{p.stderr[-4000:]}"
     assert p.stdout.strip().splitlines()[-1].startswith("PASS")
 
@@ -233,17 +257,30 @@ def test_valgrind_fuzz_corpus(native_fmu, name, tmp_path):
 
 # ----------------------------------------------------------------- libFuzzer
 
-@pytest.mark.skipif(fuzzbuild.find_clang() is None,
-                    reason="clang not installed (Debian: apt-get install clang, brings libFuzzer)")
+
+@pytest.mark.skipif(
+    fuzzbuild.find_clang() is None, reason="clang not installed (Debian: apt-get install clang, brings libFuzzer)"
+)
 @pytest.mark.parametrize("name", MODELS)
 def test_libfuzzer_few_seconds(native_fmu, name, tmp_path):
     fmu = built(native_fmu, name)
     # -O0: a third of -O1's compile time, which dominates a few seconds of fuzzing
     target = fuzzbuild.build(fmu, tmp_path, kind="libfuzzer", opt="-O0")
     corpus = fuzzbuild.seed_corpus(fmu, tmp_path / "corpus")
-    p = subprocess.run([str(target), f"-max_total_time={FUZZ_SECONDS}", "-timeout=5", "-rss_limit_mb=2048",
-                        f"-artifact_prefix={tmp_path}/", str(corpus)],
-                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    p = subprocess.run(
+        [
+            str(target),
+            f"-max_total_time={FUZZ_SECONDS}",
+            "-timeout=5",
+            "-rss_limit_mb=2048",
+            f"-artifact_prefix={tmp_path}/",
+            str(corpus),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
     crashes = list(tmp_path.glob("crash-*")) + list(tmp_path.glob("leak-*")) + list(tmp_path.glob("timeout-*"))
     assert p.returncode == 0 and not crashes, f"libFuzzer found {crashes}:\n{p.stderr[-4000:]}"
     assert "Done" in p.stderr  # libFuzzer's closing line: it ran to the time limit

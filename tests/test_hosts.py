@@ -37,6 +37,7 @@ the tests that need them skip where that folder is absent.  FMI4j runs twice
 per model (the shared runner, and Fmi4jRows compiled against the jars it
 fetched: a JVM start, ~3 s each; the first use fetches FMI4j with mvn).
 """
+
 from __future__ import annotations
 
 import json
@@ -57,15 +58,15 @@ TOOLS = check.SHARED_TOOLS
 FMI4J = TOOLS / "fmi4j" / "run"
 needs_tools = pytest.mark.skipif(not TOOLS.is_dir(), reason=f"no {TOOLS} (the independent FMI hosts)")
 
-H = 1e-3          # s, the communication step of the fixed run (every model's default step)
-N = 50            # steps of the fixed run
+H = 1e-3  # s, the communication step of the fixed run (every model's default step)
+N = 50  # steps of the fixed run
 STOP = N * H
-RTOL = 0.0        # of an output's largest |value| over the run: bit for bit (the README's claim)
-LIBCOSIM_NS = 1_000_000   # H in libcosim's integer nanoseconds
+RTOL = 0.0  # of an output's largest |value| over the run: bit for bit (the README's claim)
+LIBCOSIM_NS = 1_000_000  # H in libcosim's integer nanoseconds
 # FMI4j steps at t = (i + 1) h and refuses a step whose end passes the stop
 # time n h by one ulp (it does for n = 10): the fixed run must not.
 assert (N - 1) * H + H <= STOP
-FMI4J_FIRST_USE_S = 900   # the first call fetches FMI4j with mvn
+FMI4J_FIRST_USE_S = 900  # the first call fetches FMI4j with mvn
 
 
 def built(native_fmu, model: str) -> Path:
@@ -86,6 +87,7 @@ def tool(name: str) -> Path:
 
 # ------------------------------------------------------------ the fixed run
 
+
 def run_values(md) -> tuple[dict, dict]:
     """(parameters, inputs) of the fixed run, {name: value} in SI.
 
@@ -95,6 +97,7 @@ def run_values(md) -> tuple[dict, dict]:
     accepts at 1.1 times the start (custom checks are not predicted: skipped).
     """
     from wingflap import declarations as decl
+
     d = decl.declaration(md.modelName)
     inputs = {}
     for i, v in enumerate(w for w in d.by_causality("input") if w.type == "Real"):
@@ -154,12 +157,14 @@ def fmpy_run(fmu: Path, sets: dict, steps=None) -> tuple[list, np.ndarray]:
     own communication points and step sizes)."""
     from fmpy import extract
     from fmpy.fmi2 import FMU2Slave
+
     md = check.model_description(fmu)
     names = real_outputs(md)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     unzipdir = extract(str(fmu))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName="reference")
+    s = FMU2Slave(
+        guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="reference"
+    )
     outs = [vr[n] for n in names]
     try:
         s.instantiate()
@@ -176,6 +181,7 @@ def fmpy_run(fmu: Path, sets: dict, steps=None) -> tuple[list, np.ndarray]:
         s.freeInstance()
     finally:
         import shutil
+
         shutil.rmtree(unzipdir, ignore_errors=True)
     return names, np.array(rows)
 
@@ -202,11 +208,14 @@ def disagreement(names: list, ref: np.ndarray, got_names: list, got: np.ndarray,
 def assert_agree(model: str, host_name: str, errors: dict) -> None:
     worst = max(errors, key=errors.get)
     print(f"AGREE {model} {host_name}: max {errors[worst]:.3g} ({worst})")  # shown with pytest -s
-    assert errors[worst] <= RTOL, (f"{model} in {host_name}: output {worst} differs from fmpy's run by "
-                                   f"{errors[worst]:.3g} of its largest |value|, on some row (all: {errors})")
+    assert errors[worst] <= RTOL, (
+        f"{model} in {host_name}: output {worst} differs from fmpy's run by "
+        f"{errors[worst]:.3g} of its largest |value|, on some row (all: {errors})"
+    )
 
 
 # ---------------------------------------------------------------- fixtures
+
 
 @pytest.fixture(scope="module", params=MODELS)
 def model(request) -> str:
@@ -254,8 +263,7 @@ class Job:
 
     def __init__(self, cmd: list, cwd: Path, env: dict | None = None):
         self.cmd = cmd
-        self.proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True)
+        self.proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.done = None
 
     def result(self, timeout: float) -> subprocess.CompletedProcess:
@@ -304,6 +312,7 @@ def fmi4j(jvm) -> subprocess.CompletedProcess:
 
 # ---------------------------------------------------------- each host passes
 
+
 def test_fmpy_validate_passes(fmu, jvm):
     # first test of a model: jvm starts VDMCheck2 and FMI4j beside the others
     r = check.check_validate(fmu)
@@ -339,6 +348,7 @@ def test_c_host_passes(fmu, work):
 
 # ------------------------------------------------------------ the hosts agree
 
+
 @needs_tools
 def test_fmucheck_agrees(fmu, work, md, values, reference_inputs_only):
     names, ref = reference_inputs_only
@@ -351,11 +361,13 @@ def test_fmucheck_agrees(fmu, work, md, values, reference_inputs_only):
         # linearly between rows, which between two equal values is off by an ulp (measured: up to
         # 7e-16 of a peak with rows at 0 and STOP only), and exact on a row
         times = [t for t, _ in fmucheck_steps()] + [STOP]
-        csv_in.write_text(",".join(['"time"'] + [f'"{c}"' for c in cols]) + "\n"
-                          + "\n".join(",".join([repr(t)] + [repr(inputs[c]) for c in cols]) for t in times)
-                          + "\n")
-    r = check.run_fmucheck(fmu, work, tool("fmucheck"), stop_time=STOP, step=H, input_csv=csv_in,
-                           every_step=True)
+        csv_in.write_text(
+            ",".join(['"time"'] + [f'"{c}"' for c in cols])
+            + "\n"
+            + "\n".join(",".join([repr(t)] + [repr(inputs[c]) for c in cols]) for t in times)
+            + "\n"
+        )
+    r = check.run_fmucheck(fmu, work, tool("fmucheck"), stop_time=STOP, step=H, input_csv=csv_in, every_step=True)
     ok, summary = check.fmucheck_verdict(r)
     assert ok, f"{summary}\n{r['log'][-2000:]}"
     got_names, got = check.read_tool_csv(r["csv"])
@@ -404,25 +416,31 @@ print(json.dumps({"outputs": outputs, "rows": rows}))
 def test_libcosimpy_agrees(fmu, md, values):
     """Every step's outputs, against fmpy called at libcosim's time points (module docstring)."""
     params, inputs = values
-    p = subprocess.run([sys.executable, "-c", COSIM_RUN, str(fmu), repr(H), str(N),
-                        json.dumps({**params, **inputs})], capture_output=True, text=True, timeout=120,
-                       env=check.portable_env())
+    p = subprocess.run(
+        [sys.executable, "-c", COSIM_RUN, str(fmu), repr(H), str(N), json.dumps({**params, **inputs})],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=check.portable_env(),
+    )
     assert p.returncode == 0, p.stderr[-3000:]
     doc = json.loads(p.stdout.strip().splitlines()[-1])
     got = np.array(doc["rows"])
     assert got.shape[0] == N and abs(got[-1, 0] - STOP) < 1e-9, got[:, 0]
     names, ref = fmpy_run(fmu, {**params, **inputs}, steps=libcosim_steps())
-    assert_agree(md.modelName, "libcosimpy", disagreement(names, ref, ["time", *doc["outputs"]], got,
-                                                          skip_first=True))
+    assert_agree(md.modelName, "libcosimpy", disagreement(names, ref, ["time", *doc["outputs"]], got, skip_first=True))
 
 
 def test_c_host_agrees(fmu, work, md, values, reference):
     params, inputs = values
     unpacked = host.unzip(fmu, work / "c_host_fmu")
-    binary = check.build_host(work)   # compiled once per session
+    binary = check.build_host(work)  # compiled once per session
     spec = work / "agree.spec"
-    spec.write_text(host.spec_text(unpacked, md, start=0.0, stop=STOP, step=H, sets={**params, **inputs},
-                                   state=False, wiggle=False, every=1))
+    spec.write_text(
+        host.spec_text(
+            unpacked, md, start=0.0, stop=STOP, step=H, sets={**params, **inputs}, state=False, wiggle=False, every=1
+        )
+    )
     r = host.run_spec(binary, spec, env=check.portable_env(), output_names=real_outputs(md))
     assert r.ok, r.stdout[-2000:] + r.stderr[-2000:]
     names, ref = reference
@@ -432,11 +450,13 @@ def test_c_host_agrees(fmu, work, md, values, reference):
 
 # ----------------------------------------------- the JVM hosts (run meanwhile)
 
+
 @needs_tools
 def test_fmi4j_passes(fmi4j):
     last = fmi4j.stdout.strip().splitlines()[-1:] or [""]
-    assert fmi4j.returncode == 0 and last[0].startswith("FMI4J OK"), \
+    assert fmi4j.returncode == 0 and last[0].startswith("FMI4J OK"), (
         f"exit {fmi4j.returncode}\n{fmi4j.stdout[-2000:]}\n{fmi4j.stderr[-2000:]}"
+    )
     assert f"FMI4J OK: {N} steps" in last[0]
 
 
@@ -455,27 +475,42 @@ def fmi4j_rows_runner(tmp_path_factory) -> list:
     that ../shared/fmi-tools/fmi4j/run fetched (its cache; the fmi4j fixture ran it first)."""
     import os
     import shutil
-    cache = Path(os.environ.get("FMI4J_CACHE") or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-                 / "fmi4j-runner")
+
+    cache = Path(
+        os.environ.get("FMI4J_CACHE")
+        or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "fmi4j-runner"
+    )
     if not (cache / "lib").is_dir() or shutil.which("javac") is None:
         pytest.skip(f"no FMI4j jars in {cache / 'lib'} or no javac")
     out = tmp_path_factory.mktemp("fmi4j_rows")
     src = Path(__file__).parent / "harness" / "Fmi4jRows.java"
-    p = subprocess.run(["javac", "-cp", f"{cache / 'lib'}/*", "-d", str(out), str(src)], capture_output=True,
-                       text=True, timeout=300)
+    p = subprocess.run(
+        ["javac", "-cp", f"{cache / 'lib'}/*", "-d", str(out), str(src)], capture_output=True, text=True, timeout=300
+    )
     assert p.returncode == 0, p.stderr[-3000:]
-    return ["java", f"-Dlog4j.configuration=file:{FMI4J.parent / 'log4j.properties'}", "-cp",
-            f"{out}:{cache / 'lib'}/*", "Fmi4jRows"]
+    return [
+        "java",
+        f"-Dlog4j.configuration=file:{FMI4J.parent / 'log4j.properties'}",
+        "-cp",
+        f"{out}:{cache / 'lib'}/*",
+        "Fmi4jRows",
+    ]
 
 
 @needs_tools
 def test_fmi4j_agrees(fmi4j, fmi4j_rows_runner, fmu, work, md, values, reference):
     """FMI4j's every row (Fmi4jRows.java prints each output at %.17g: exact) against fmpy's."""
-    assert fmi4j.returncode == 0, fmi4j.stdout[-2000:]     # FMI4j is fetched and runs
+    assert fmi4j.returncode == 0, fmi4j.stdout[-2000:]  # FMI4j is fetched and runs
     params, inputs = values
     sets = [f"{k}={v!r}" for k, v in {**params, **inputs}.items()]
-    p = subprocess.run([*fmi4j_rows_runner, str(fmu), str(N), repr(H), *sets], cwd=work, capture_output=True,
-                       text=True, timeout=300, env=check.portable_env())
+    p = subprocess.run(
+        [*fmi4j_rows_runner, str(fmu), str(N), repr(H), *sets],
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=check.portable_env(),
+    )
     assert p.returncode == 0 and "FMI4J ROWS OK" in p.stdout, p.stdout[-2000:] + p.stderr[-2000:]
     lines = p.stdout.splitlines()
     got_names = ["time", *next(x for x in lines if x.startswith("names ")).split()[1:]]

@@ -14,6 +14,7 @@ Oracles:
   Skipped, saying why, without /work/shared/fmi-tools beside the checkout.
 - the CLI: exit status 0/1/2, one line per error, JSON that round-trips.
 """
+
 from __future__ import annotations
 
 import json
@@ -30,23 +31,37 @@ from wingflap.fmi.linearize import RELATIVE_STEP, LinearizeError, linearize  # n
 TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"
 REF2 = TOOLS / "reference-fmus"
 REF3 = TOOLS / "reference-fmus-multi" / "fmi3"
-OTHER = {"V": "400 ft/s", "x_EA": -0.4, "f_b_distribution": 1, "kussner_alpha_1": 0.4,
-         "kussner_alpha_2": 0.4, "alpha_0": "1 deg"}
-OTHER_SI = {"V": 400 * 0.3048, "x_EA": -0.4, "f_b_distribution": 1, "kussner_alpha_1": 0.4,
-            "kussner_alpha_2": 0.4, "alpha_0": np.pi / 180}
+OTHER = {
+    "V": "400 ft/s",
+    "x_EA": -0.4,
+    "f_b_distribution": 1,
+    "kussner_alpha_1": 0.4,
+    "kussner_alpha_2": 0.4,
+    "alpha_0": "1 deg",
+}
+OTHER_SI = {
+    "V": 400 * 0.3048,
+    "x_EA": -0.4,
+    "f_b_distribution": 1,
+    "kussner_alpha_1": 0.4,
+    "kussner_alpha_2": 0.4,
+    "alpha_0": np.pi / 180,
+}
 
 
 def reference_fmu(folder: Path, name: str) -> Path:
     path = folder / f"{name}.fmu"
     if not path.is_file():
-        pytest.skip(f"{path} is not there (the independent FMI tools, /work/shared/fmi-tools: "
-                    "tests/README or its own README)")
+        pytest.skip(
+            f"{path} is not there (the independent FMI tools, /work/shared/fmi-tools: tests/README or its own README)"
+        )
     return path
 
 
 @pytest.fixture(scope="module")
 def plant3(tmp_path_factory):
     from wingflap.fmus import fmi3 as build_fmi3
+
     return build_fmi3.ensure_built(tmp_path_factory.mktemp("fmi3_lin"), models=["WingFlap"])["WingFlap"]
 
 
@@ -78,12 +93,11 @@ def test_plant_equals_the_numpy_model(version, method, rtol, plant_fmu, plant3):
     # the operating point is the initialised FMU: the numpy model's initial state
     np.testing.assert_allclose(lin.x, p.x0, rtol=1e-14, atol=1e-300)
     np.testing.assert_allclose(lin.dx, p.A @ p.x0, rtol=1e-12, atol=1e-12 * np.abs(p.A @ p.x0).max())
-    np.testing.assert_allclose(np.sort_complex(lin.eigenvalues()), np.sort_complex(np.linalg.eigvals(p.A)),
-                               rtol=1e-9)
+    np.testing.assert_allclose(np.sort_complex(lin.eigenvalues()), np.sort_complex(np.linalg.eigvals(p.A)), rtol=1e-9)
 
 
 def vdp_jacobian(x0, x1, mu):
-    return np.array([[0.0, 1.0], [-2 * mu * x0 * x1 - 1, mu * (1 - x0 ** 2)]])
+    return np.array([[0.0, 1.0], [-2 * mu * x0 * x1 - 1, mu * (1 - x0**2)]])
 
 
 @pytest.mark.parametrize("folder", [REF2, REF3], ids=["fmi2", "fmi3"])
@@ -96,7 +110,7 @@ def test_van_der_pol_closed_form(folder, method):
     assert lin.states == ("x0", "x1") and lin.outputs == ("x0", "x1") and lin.inputs == ()
     np.testing.assert_allclose(lin.x, [1.5, 0.7], rtol=0)
     close(lin.A, vdp_jacobian(**point), 1e-14 if method == "auto" else 1e-8)
-    np.testing.assert_array_equal(lin.C, np.eye(2))     # outputs that are the states
+    np.testing.assert_array_equal(lin.C, np.eye(2))  # outputs that are the states
 
 
 def test_dahlquist_by_differences_and_exact_refused():
@@ -140,8 +154,10 @@ def test_bad_names_and_failing_fmus(plant_fmu):
 
 # --------------------------------------------------------------------- CLI
 
+
 def run_cli(argv, capsys):
     from wingflap.cli import linearize as cli
+
     rc = cli.main(argv)
     out = capsys.readouterr()
     return rc, out.out, out.err
@@ -162,9 +178,15 @@ def test_cli_text_and_errors(plant_fmu, capsys):
     rc, out, err = run_cli([str(plant_fmu), "--method", "differences"], capsys)
     assert rc == 0 and out.startswith("WingFlap (FMI 2.0, ModelExchange): central differences")
     assert "eigenvalues of A (1/s):" in out
-    for argv, want in (([str(plant_fmu), "--set", "b=-1"], 1), ([str(plant_fmu), "--set", "nope=1"], 2),
-                       (["/nonexistent/X.fmu"], 2), ([str(plant_fmu), "--set", "novalue"], 2), ([], 2)):
+    for argv, want in (
+        ([str(plant_fmu), "--set", "b=-1"], 1),
+        ([str(plant_fmu), "--set", "nope=1"], 2),
+        (["/nonexistent/X.fmu"], 2),
+        ([str(plant_fmu), "--set", "novalue"], 2),
+        ([], 2),
+    ):
         rc, out, err = run_cli(argv, capsys)
         assert rc == want, (argv, err)
-        assert out == "" and err.strip() and (len(err.strip().splitlines()) == 1 or not argv or
-                                              err.startswith("usage:")), err
+        assert (
+            out == "" and err.strip() and (len(err.strip().splitlines()) == 1 or not argv or err.startswith("usage:"))
+        ), err

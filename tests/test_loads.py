@@ -5,6 +5,7 @@ definition; the FMU against wingflap.physics.loads at every communication point,
 including the jump at t = t_0 + r t_p (right-continuous convention), and its
 derivative outputs against finite differences of its value outputs.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -39,9 +40,9 @@ def test_n_wave_jumps_back_to_zero_at_r_t_p(r):
 
 
 def test_jump_seen_at_a_time_accumulated_in_floating_point():
-    t = sum([0.1] * 3)          # 0.30000000000000004, "the" communication point 0.3
+    t = sum([0.1] * 3)  # 0.30000000000000004, "the" communication point 0.3
     assert loads.pulse(t, 1.0, 0.15, 2.0) == 0.0
-    assert loads.step_pulse(0.3 - 1e-12, 5.0, 0.3) == 5.0      # within TIME_TOL = 1 ns
+    assert loads.step_pulse(0.3 - 1e-12, 5.0, 0.3) == 5.0  # within TIME_TOL = 1 ns
     assert loads.step_pulse(0.3 - 1e-6, 5.0, 0.3) == 0.0
 
 
@@ -62,10 +63,17 @@ def test_graded_gust_is_one_minus_cosine_over_the_gust_length():
     assert np.allclose(loads.graded_gust_rate(tt, w_0, t_g), fd, rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("bad, match", [
-    (dict(kind=1, t_p=0.0), "t_p"), (dict(kind=1, r=2.5), "r = 2.5"),
-    (dict(kind=4, L_g=-1.0), "L_g"), (dict(kind=4, V=0.0), "V"), (dict(kind=9), "kind = 9"),
-    (dict(kind=2, P_m=np.nan), "P_m")])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (dict(kind=1, t_p=0.0), "t_p"),
+        (dict(kind=1, r=2.5), "r = 2.5"),
+        (dict(kind=4, L_g=-1.0), "L_g"),
+        (dict(kind=4, V=0.0), "V"),
+        (dict(kind=9), "kind = 9"),
+        (dict(kind=2, P_m=np.nan), "P_m"),
+    ],
+)
 def test_bad_load_parameters_are_named(bad, match):
     with pytest.raises(ValueError, match=match):
         loads.load(t=0.0, **{"kind": 1, **bad})
@@ -75,8 +83,7 @@ def disturbance(dist, params):
     path = str(dist / "Disturbance.fmu")
     md = read_model_description(path)
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="Disturbance",
-                  instanceName="d")
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="Disturbance", instanceName="d")
     s.instantiate()
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
@@ -92,18 +99,21 @@ def disturbance(dist, params):
 OUTS = ["f_b", "f_b_dot", "w_G", "w_G_dot"]
 
 
-@pytest.mark.parametrize("params", [
-    dict(kind=1, P_m=150.0, t_p=0.02, r=1.0, t_0=0.005),
-    dict(kind=1, P_m=150.0, t_p=0.02, r=1.5, t_0=0.005),
-    dict(kind=1, P_m=-80.0, t_p=0.02, r=2.0, t_0=0.0),
-    dict(kind=2, P_m=60.0, t_0=0.01),
-    dict(kind=3, w_0=2.0, t_0=0.01),
-    dict(kind=4, w_0=3.0, L_g=3.0, V=100.0, t_0=0.005),
-])
+@pytest.mark.parametrize(
+    "params",
+    [
+        dict(kind=1, P_m=150.0, t_p=0.02, r=1.0, t_0=0.005),
+        dict(kind=1, P_m=150.0, t_p=0.02, r=1.5, t_0=0.005),
+        dict(kind=1, P_m=-80.0, t_p=0.02, r=2.0, t_0=0.0),
+        dict(kind=2, P_m=60.0, t_0=0.01),
+        dict(kind=3, w_0=2.0, t_0=0.01),
+        dict(kind=4, w_0=3.0, L_g=3.0, V=100.0, t_0=0.005),
+    ],
+)
 def test_disturbance_fmu_outputs_the_formulas_at_t_plus_h(dist, params):
     s, vr = disturbance(dist, params)
     h, n = 1e-3, 60
-    got = [s.getReal([vr[o] for o in OUTS])]          # t = 0, before any step
+    got = [s.getReal([vr[o] for o in OUTS])]  # t = 0, before any step
     for k in range(n):
         s.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
         got.append(s.getReal([vr[o] for o in OUTS]))
@@ -113,11 +123,11 @@ def test_disturbance_fmu_outputs_the_formulas_at_t_plus_h(dist, params):
     t = np.arange(n + 1) * h
     want = np.array(loads.load(params["kind"], t, **{k: v for k, v in params.items() if k != "kind"})).T
     assert np.allclose(got, want, rtol=1e-12, atol=1e-12)
-    if params["kind"] == 1:   # the jump at t_0 + r t_p is a communication point here
+    if params["kind"] == 1:  # the jump at t_0 + r t_p is a communication point here
         k_end = int(round((params["t_0"] + params["r"] * params["t_p"]) / h))
         assert got[k_end, 0] == 0.0 and got[k_end - 1, 0] != 0.0
         k0 = int(round(params["t_0"] / h))
-        assert got[k0, 0] == params["P_m"]            # H(0) = 1
+        assert got[k0, 0] == params["P_m"]  # H(0) = 1
     # The derivative outputs are what first-order hold needs: f(t+h) = f + h f_dot
     # up to h^2 max|f''| / 2 on every step that contains no jump (t_k, t_k+1].
     kind, t_0 = params["kind"], params["t_0"]
@@ -149,15 +159,18 @@ def test_disturbance_state_survives_a_restore(dist):
     s.freeInstance()
 
 
-@pytest.mark.parametrize("params", [
-    dict(kind=0),
-    dict(kind=1, P_m=150.0, t_p=0.02, r=1.0, t_0=0.005),
-    dict(kind=1, P_m=1.7, t_p=0.013, r=1.37, t_0=0.0031),
-    dict(kind=1, P_m=-80.0, t_p=0.02, r=2.0),
-    dict(kind=2, P_m=-60.0, t_0=0.01),
-    dict(kind=3, w_0=2.0, t_0=0.01),
-    dict(kind=4, w_0=3.0, L_g=3.0, V=100.0, t_0=0.005),
-])
+@pytest.mark.parametrize(
+    "params",
+    [
+        dict(kind=0),
+        dict(kind=1, P_m=150.0, t_p=0.02, r=1.0, t_0=0.005),
+        dict(kind=1, P_m=1.7, t_p=0.013, r=1.37, t_0=0.0031),
+        dict(kind=1, P_m=-80.0, t_p=0.02, r=2.0),
+        dict(kind=2, P_m=-60.0, t_0=0.01),
+        dict(kind=3, w_0=2.0, t_0=0.01),
+        dict(kind=4, w_0=3.0, L_g=3.0, V=100.0, t_0=0.005),
+    ],
+)
 def test_scalar_load_function_equals_the_vectorised_load_bit_for_bit(params):
     """loads.load_function (what the FMU evaluates, plain floats) against loads.load
     (numpy) at communication points, accumulated times, times within TIME_TOL of
@@ -167,18 +180,32 @@ def test_scalar_load_function_equals_the_vectorised_load_bit_for_bit(params):
     t0 = p.get("t_0", 0.0)
     ends = [t0, t0 + p.get("r", 1.0) * p.get("t_p", 1.0), t0 + p.get("L_g", 1.0) / p.get("V", 1.0)]
     near = [e + d for e in ends for d in (-2e-9, -1e-9, -5e-10, 0.0, 5e-10, 2e-9)]
-    t = np.concatenate([np.arange(0, 0.1, 1e-3), np.cumsum(np.full(100, 1e-3)), near,
-                        np.random.default_rng(kind).uniform(-0.01, 0.1, 500)])
+    t = np.concatenate(
+        [
+            np.arange(0, 0.1, 1e-3),
+            np.cumsum(np.full(100, 1e-3)),
+            near,
+            np.random.default_rng(kind).uniform(-0.01, 0.1, 500),
+        ]
+    )
     f = loads.load_function(kind, **p)
     got = np.array([f(float(x)) for x in t])
     want = np.array(loads.load(kind, t, **p)).T
     assert np.array_equal(got.view(np.int64), want.view(np.int64))
 
 
-@pytest.mark.parametrize("bad, match", [
-    (dict(kind=1, t_p=0.0), "t_p"), (dict(kind=1, r=2.5), "r = 2.5"),
-    (dict(kind=4, L_g=-1.0), "L_g"), (dict(kind=4, V=0.0), "V"), (dict(kind=9), "kind = 9"),
-    (dict(kind=2, P_m=np.nan), "P_m"), (dict(kind=3, t_0=np.inf), "t_0")])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (dict(kind=1, t_p=0.0), "t_p"),
+        (dict(kind=1, r=2.5), "r = 2.5"),
+        (dict(kind=4, L_g=-1.0), "L_g"),
+        (dict(kind=4, V=0.0), "V"),
+        (dict(kind=9), "kind = 9"),
+        (dict(kind=2, P_m=np.nan), "P_m"),
+        (dict(kind=3, t_0=np.inf), "t_0"),
+    ],
+)
 def test_scalar_load_function_checks_its_parameters_once(bad, match):
     with pytest.raises(ValueError, match=match):
         loads.load_function(**{"kind": 1, **bad})

@@ -14,6 +14,7 @@ The oracle tests run the default loop (the compiled one where a C compiler is
 found); the loop tests hold the Python loop to bit-identical results.
 Multi-rate and delays: tests/test_multirate.py.
 """
+
 from __future__ import annotations
 
 import json
@@ -69,12 +70,31 @@ to = "plant.f_b"
 """
 
 
-def loop_file(tmp_path, stop=0.5, step=0.002, algorithm="gauss-seidel", derivative=True,
-              g_h=G_H, g_alpha=G_ALPHA, name="loop.toml"):
+def loop_file(
+    tmp_path,
+    stop=0.5,
+    step=0.002,
+    algorithm="gauss-seidel",
+    derivative=True,
+    g_h=G_H,
+    g_alpha=G_ALPHA,
+    name="loop.toml",
+):
     p = tmp_path / name
-    p.write_text(LOOP.format(stop=stop, step=step, algorithm=algorithm, ratio=RATIO, zeta=ZETA_BETA,
-                             g_h=g_h, g_alpha=g_alpha, P_m=P_M, t_p=T_P,
-                             derivative='derivative = "load.f_b_dot"' if derivative else ""))
+    p.write_text(
+        LOOP.format(
+            stop=stop,
+            step=step,
+            algorithm=algorithm,
+            ratio=RATIO,
+            zeta=ZETA_BETA,
+            g_h=g_h,
+            g_alpha=g_alpha,
+            P_m=P_M,
+            t_p=T_P,
+            derivative='derivative = "load.f_b_dot"' if derivative else "",
+        )
+    )
     return p
 
 
@@ -88,6 +108,7 @@ def rhs(plant, u_of):
 
     def f(t, x):
         return A @ x + B @ np.array([u_of(t, x), 0.0, float(loads.pulse(t, P_M, T_P, 1.0))])
+
     return f
 
 
@@ -100,8 +121,9 @@ def monolithic_sample_hold(t_grid, K, jacobi=False):
     for k in range(len(t_grid) - 1):
         u_now = float(-K @ x)
         u = u_prev if jacobi else u_now
-        sol = solve_ivp(rhs(plant, lambda t, x_, u=u: u), (t_grid[k], t_grid[k + 1]), x,
-                        method="DOP853", rtol=1e-11, atol=1e-16)
+        sol = solve_ivp(
+            rhs(plant, lambda t, x_, u=u: u), (t_grid[k], t_grid[k + 1]), x, method="DOP853", rtol=1e-11, atol=1e-16
+        )
         X[k + 1] = x = sol.y[:, -1]
         u_prev = u_now
     return X
@@ -109,8 +131,15 @@ def monolithic_sample_hold(t_grid, K, jacobi=False):
 
 def monolithic_continuous(t_grid, K):
     plant = plant_model()
-    sol = solve_ivp(rhs(plant, lambda t, x: float(-K @ x)), (t_grid[0], t_grid[-1]), plant.x0,
-                    method="DOP853", rtol=1e-11, atol=1e-16, t_eval=t_grid)
+    sol = solve_ivp(
+        rhs(plant, lambda t, x: float(-K @ x)),
+        (t_grid[0], t_grid[-1]),
+        plant.x0,
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-16,
+        t_eval=t_grid,
+    )
     return sol.y.T
 
 
@@ -131,6 +160,7 @@ def loop_dist(native_dist):
 def pythonfmu_vf(tmp_path_factory):
     """Path of the pythonfmu VelocityFeedback alone (a scenario takes it as a path)."""
     from wingflap.fmus import pythonfmu as build_controllers
+
     return build_controllers.build_one("VelocityFeedback", tmp_path_factory.mktemp("pythonfmu"))
 
 
@@ -173,8 +203,7 @@ def test_input_derivatives_make_a_linear_load_exact(tmp_path, loop_dist):
     zero = control.velocity_feedback_gain(0.0, 0.0)
     err = {}
     for with_d in (True, False):
-        sc = S.load(loop_file(tmp_path, stop=0.2, step=0.005, derivative=with_d, g_h=0.0, g_alpha=0.0),
-                    dist=loop_dist)
+        sc = S.load(loop_file(tmp_path, stop=0.2, step=0.005, derivative=with_d, g_h=0.0, g_alpha=0.0), dist=loop_dist)
         res = master.run(sc)
         X = monolithic_continuous(res.time, zero)
         err[with_d] = np.abs(res["plant.h"] - X[:, 0]).max() / np.abs(X[:, 0]).max()
@@ -205,6 +234,7 @@ def test_failed_run_leaves_no_file(tmp_path, loop_dist):
     def boom(k, t):
         if k == 40:
             raise RuntimeError("stop here")
+
     with pytest.raises(RuntimeError, match="stop here"):
         master.run(sc, out_dir=out, on_step=boom)
     assert not out.exists() or list(out.iterdir()) == []
@@ -217,6 +247,7 @@ def test_failed_run_leaves_no_file(tmp_path, loop_dist):
     def half_then_fail(f, block, **kw):
         real(f, block[: len(block) // 2], **kw)
         raise OSError("disk full")
+
     np.savetxt = half_then_fail
     try:
         with pytest.raises(OSError, match="disk full"):
@@ -224,21 +255,23 @@ def test_failed_run_leaves_no_file(tmp_path, loop_dist):
     finally:
         np.savetxt = real
     assert (out / "run.csv").read_bytes() == before
-    assert sorted(p.name for p in out.iterdir()) == ["run.csv", "run.json"]   # no temp files
+    assert sorted(p.name for p in out.iterdir()) == ["run.csv", "run.json"]  # no temp files
 
 
 @pytest.mark.parametrize("loop", ["native", "python"])
 def test_fmu_error_is_reported(tmp_path, loop_dist, loop):
     """A non-physical parameter: the plant returns fmi2Error; the RunError names it."""
     p = tmp_path / "bad.toml"
-    p.write_text(textwrap.dedent("""
+    p.write_text(
+        textwrap.dedent("""
         [master]
         stop = 0.01
         step = 0.001
         [fmu.plant]
         fmu = "WingFlap"
         parameters = { b = -1.0 }
-    """))
+    """)
+    )
     sc = S.load(p, dist=loop_dist)
     with pytest.raises(master.RunError, match=r"plant: .*returned Error") as e:
         master.run(sc, loop=loop)
@@ -277,12 +310,11 @@ def test_compiled_and_python_loops_are_bit_identical(tmp_path, loop_dist, algori
     (it takes the GIL itself)."""
     path = loop_file(tmp_path, stop=0.2, step=0.002, algorithm=algorithm)
     if flavour == "pythonfmu":
-        path.write_text(path.read_text().replace('fmu = "VelocityFeedback"',
-                                                 f'fmu = "{pythonfmu_vf}"'))
+        path.write_text(path.read_text().replace('fmu = "VelocityFeedback"', f'fmu = "{pythonfmu_vf}"'))
     sc = S.load(path, dist=loop_dist)
     nat, py = _loops(sc)
     assert np.array_equal(nat.data, py.data) and np.array_equal(nat.time, py.time)
-    assert np.abs(nat["plant.u"]).max() > 1e-3        # the loop is closed
+    assert np.abs(nat["plant.u"]).max() > 1e-3  # the loop is closed
 
 
 def test_on_step_sees_every_step_in_both_loops(tmp_path, loop_dist):
@@ -305,6 +337,7 @@ def test_loop_choice(tmp_path, loop_dist, monkeypatch):
     monkeypatch.delenv("WINGFLAP_LOOP")
     # no compiler: an empty cache and a compiler that does not exist
     from wingflap.cosim import loops
+
     monkeypatch.setattr(loops, "_NATIVE", {})
     monkeypatch.setenv("WINGFLAP_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("CC", "no-such-cc")
@@ -316,11 +349,25 @@ def test_loop_choice(tmp_path, loop_dist, monkeypatch):
 
 
 def test_cli(tmp_path, loop_dist, capsys, monkeypatch):
-    monkeypatch.setenv("WINGFLAP_LOOP", "auto")     # restored after the test: main sets it
+    monkeypatch.setenv("WINGFLAP_LOOP", "auto")  # restored after the test: main sets it
     path = loop_file(tmp_path)
     out = tmp_path / "cli"
-    rc = run_cli.main([str(path), "--out", str(out), "--stop", "0.05", "--no-plot", "--dist", str(loop_dist),
-                      "--set", "ctrl.g_h=3", "--set", "V=400 ft/s"])
+    rc = run_cli.main(
+        [
+            str(path),
+            "--out",
+            str(out),
+            "--stop",
+            "0.05",
+            "--no-plot",
+            "--dist",
+            str(loop_dist),
+            "--set",
+            "ctrl.g_h=3",
+            "--set",
+            "V=400 ft/s",
+        ]
+    )
     assert rc == 0
     summary = json.loads((out / "run.json").read_text())
     assert summary["scenario"]["fmus"]["ctrl"]["parameters"]["g_h"] == 3.0
@@ -329,19 +376,24 @@ def test_cli(tmp_path, loop_dist, capsys, monkeypatch):
     assert not list(out.glob("*.png"))
     bad = tmp_path / "bad.toml"
     bad.write_text("[master\n")
-    assert run_cli.main([str(bad)]) == 2           # a scenario that cannot run: usage error
+    assert run_cli.main([str(bad)]) == 2  # a scenario that cannot run: usage error
     assert "bad TOML" in capsys.readouterr().err
     # --loop goes to $WINGFLAP_LOOP (the sweep's workers inherit it); the run says which ran
     out2 = tmp_path / "cli_python"
-    assert run_cli.main([str(path), "--out", str(out2), "--stop", "0.01", "--no-plot", "--dist", str(loop_dist),
-                        "--loop", "python"]) == 0
+    assert (
+        run_cli.main(
+            [str(path), "--out", str(out2), "--stop", "0.01", "--no-plot", "--dist", str(loop_dist), "--loop", "python"]
+        )
+        == 0
+    )
     assert json.loads((out2 / "run.json").read_text())["metrics"]["loop"] == "python"
-    with pytest.raises(SystemExit) as e:        # argparse: a usage error
+    with pytest.raises(SystemExit) as e:  # argparse: a usage error
         run_cli.main([str(path), "--loop", "fast"])
     assert e.value.code == 2 and "invalid choice: 'fast'" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------ metrics
+
 
 def test_metrics_on_known_signals():
     t = np.linspace(0.0, 20.0, 200001)

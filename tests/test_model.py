@@ -7,6 +7,7 @@ pressure for the static aeroelastic balance, indicial responses for Wagner and
 Kussner, numerical integration of the paper's Eq. (A.19) for its lag states,
 and pint for the unit conversion of Table 1.
 """
+
 from __future__ import annotations
 
 import math
@@ -18,7 +19,7 @@ import scipy.linalg
 
 from wingflap.physics import model
 
-CASES = [(-0.3, 0.7), (-0.4, 0.6), (0.1, 0.35)]     # (a = x_EA, hinge c_T from mid-chord)
+CASES = [(-0.3, 0.7), (-0.4, 0.6), (0.1, 0.35)]  # (a = x_EA, hinge c_T from mid-chord)
 
 
 def quad(f, lo, hi, **kw):
@@ -26,6 +27,7 @@ def quad(f, lo, hi, **kw):
 
 
 # ---------------------------------------------------------- Theodorsen loads
+
 
 def apparent_mass_from_kinetic_energy(a, c_T, b=0.7, rho=1.3, N=1 << 15):
     """Added-mass matrix of a flat plate with hinged flap from the fluid's kinetic
@@ -42,7 +44,7 @@ def apparent_mass_from_kinetic_energy(a, c_T, b=0.7, rho=1.3, N=1 << 15):
     coeffs = []
     for w in shapes:
         F = np.fft.rfft(w * np.sin(theta))
-        coeffs.append(-2 * F.imag[1:N // 2] / N)            # b_n, n = 1 ...
+        coeffs.append(-2 * F.imag[1 : N // 2] / N)  # b_n, n = 1 ...
     n = np.arange(1, N // 2)
     return np.array([[rho * np.pi * b * b * np.sum(ci * cj / n) for cj in coeffs] for ci in coeffs])
 
@@ -63,7 +65,7 @@ def test_circulatory_T_functions_by_quadrature(a, c_T):
     (downwash V beta + b beta' (x - c) on the flap); T12: hinge moment of the flat-plate
     circulatory loading 2 sqrt((1-x)/(1+x)) about the hinge."""
     T = model.theodorsen_constants(c_T, a)
-    up = lambda x: math.sqrt(1 + x)       # (1-x)^-1/2 is the quadrature weight
+    up = lambda x: math.sqrt(1 + x)  # (1-x)^-1/2 is the quadrature weight
     T10 = quad(up, c_T, 1, weight="alg", wvar=(0, -0.5))
     T11 = 2 * quad(lambda x: (x - c_T) * up(x), c_T, 1, weight="alg", wvar=(0, -0.5))
     T12 = 2 * quad(lambda x: (x - c_T) * math.sqrt(1 - x) / math.sqrt(1 + x), c_T, 1)
@@ -82,16 +84,19 @@ def test_Q_weighting_of_plunge_and_pitch():
 
 # --------------------------------------------------- steady (Glauert) balance
 
+
 def glauert_forces(a, c_T, b, rho, V):
     """Generalised steady forces (h, alpha, beta) per unit alpha_eff and per unit beta
     from Glauert's thin-airfoil pressure with a plain flap (x = -cos theta):
     dp/(rho V^2) = 2 [A0 cot(theta/2) + (beta/pi) ln|sin((theta+th)/2)/sin((theta-th)/2)|],
     A0 = alpha_eff + beta (pi - th)/pi, th = arccos(-c_T)."""
     th = math.acos(-c_T)
+
     def dp(theta, alpha, beta):
         A0 = alpha + beta * (math.pi - th) / math.pi
         log = math.log(abs(math.sin((theta + th) / 2) / math.sin((theta - th) / 2))) if beta else 0.0
         return 2 * rho * V * V * (A0 / math.tan(theta / 2) + beta / math.pi * log)
+
     cols = []
     for alpha, beta in ((1.0, 0.0), (0.0, 1.0)):
         # x = -cos(theta), dx = sin(theta) d theta; generalised force = int dp * shape * b dx
@@ -100,14 +105,14 @@ def glauert_forces(a, c_T, b, rho, V):
         Fa = quad(lambda t: f(t, lambda x: -b * (x - a)), 0, math.pi, points=[th])
         Fb = quad(lambda t: f(t, lambda x: -b * (x - c_T)), th, math.pi)
         cols.append([Fh, Fa, Fb])
-    return np.array(cols).T                     # 3 x 2: columns alpha_eff, beta
+    return np.array(cols).T  # 3 x 2: columns alpha_eff, beta
 
 
 def test_glauert_lift_slopes():
     """Self-check of the reference: lift slope 2 pi and flap effectiveness 2 T10."""
     a, c_T, b, rho, V = -0.3, 0.7, 0.3, 1.2, 10.0
     G = glauert_forces(a, c_T, b, rho, V)
-    qc = rho * V * V * b                         # L = rho V^2 b C_L (chord 2b)
+    qc = rho * V * V * b  # L = rho V^2 b C_L (chord 2b)
     assert -G[0, 0] / qc == pytest.approx(2 * math.pi, rel=1e-9)
     assert -G[0, 1] / qc == pytest.approx(2 * model.theodorsen_constants(c_T, a)[10], rel=1e-9)
 
@@ -143,10 +148,10 @@ def test_steady_gust_response_is_the_static_aeroelastic_balance(a, c_T):
 
 # --------------------------------------------------------- in-vacuo modes
 
+
 def test_zero_air_density_gives_the_structural_frequencies():
     p = model.parameters(rho=0.0, V=100.0)
-    w2 = scipy.linalg.eigh(np.diag([p["K_h"], p["K_alpha"], p["K_beta"]]),
-                           model.structural_mass(p), eigvals_only=True)
+    w2 = scipy.linalg.eigh(np.diag([p["K_h"], p["K_alpha"], p["K_beta"]]), model.structural_mass(p), eigvals_only=True)
     lam = model.eigenvalues(p)
     osc = np.sort(np.abs(lam.imag[lam.imag > 0]))
     assert np.allclose(osc, np.sqrt(w2), rtol=1e-10)
@@ -163,6 +168,7 @@ def test_still_air_frequencies_include_the_apparent_mass():
 
 
 # ------------------------------------------------------- Wagner and Kussner
+
 
 def test_indicial_function_fits_at_zero_and_infinity():
     """Exact Wagner: Phi(0) = 1/2, Phi(inf) = 1; Kussner: psi(0) = 0, psi(inf) = 1."""
@@ -207,6 +213,7 @@ def test_impulsive_start_lift_is_wagner():
 
 # ---------------------------------------------------- the paper's lag states
 
+
 def test_paper_lag_states_integrate_Q_dot_as_eq_A19():
     """x[7], x[8] (B1, B2) must solve B_i' = -beta_i (V/b) B_i + Q1' (Eq. A.19) with
     Q1 from Eq. (20) (Phi1 = T10, Phi2 = T11) and B_i(0) = 0; x[9], x[10] the same
@@ -219,17 +226,22 @@ def test_paper_lag_states_integrate_Q_dot_as_eq_A19():
     T = model.theodorsen_constants(c_T, a)
     dt, n = 2e-4, 10000
     f = np.zeros((n, 3))
-    f[:2500, 2] = 400.0 * (1 - np.arange(2500) / 2500)      # triangular blast, N/m
+    f[:2500, 2] = 400.0 * (1 - np.arange(2500) / 2500)  # triangular blast, N/m
     t, X, Y = model.simulate(plant, dt, f)
     out = {nm: Y[:, plant.output_index(nm)] for nm in plant.output_names}
-    Q1 = (out["h_dot"] + out["alpha_dot"] * (0.5 - a) * b + b / (2 * math.pi) * T[11] * out["beta_dot"]
-          + V * out["alpha"] + V / math.pi * T[10] * out["beta"])
+    Q1 = (
+        out["h_dot"]
+        + out["alpha_dot"] * (0.5 - a) * b
+        + b / (2 * math.pi) * T[11] * out["beta_dot"]
+        + V * out["alpha"]
+        + V / math.pi * T[10] * out["beta"]
+    )
     Q2 = b / math.pi * T[12] * Q1
     dQ1, dQ2 = np.diff(Q1), np.diff(Q2)
     for k, beta_i in enumerate((p["wagner_beta_1"], p["wagner_beta_2"])):
         lam = beta_i * V / b
         e = math.exp(-lam * dt)
-        g = (1 - e) / (lam * dt)               # exact for Q piecewise linear in t
+        g = (1 - e) / (lam * dt)  # exact for Q piecewise linear in t
         for dQ, name in ((dQ1, f"x[{7 + k}]"), (dQ2, f"x[{9 + k}]")):
             B = np.zeros(n + 1)
             for j in range(n):
@@ -241,9 +253,11 @@ def test_paper_lag_states_integrate_Q_dot_as_eq_A19():
 
 # ---------------------------------------------------------------- Table 1
 
+
 def test_default_parameters_are_table1_converted():
     """pint's own definitions of ft, slug and lbf, not the declaration's."""
     import pint
+
     u = pint.UnitRegistry()
     p = model.default_parameters()
     si = lambda x, unit, to: (x * u(unit)).to(to).magnitude
@@ -251,16 +265,28 @@ def test_default_parameters_are_table1_converted():
     I_a = si(1.51217, "slug*ft**2/ft", "kg*m")
     I_b = si(0.037804, "slug*ft**2/ft", "kg*m")
     expected = {
-        "b": si(1.0, "ft", "m"), "x_EA": -0.3, "c": 1.0, "m": m,
-        "S_alpha": si(0.483894, "slug", "kg"), "S_beta": si(0.030243, "slug", "kg"),
-        "I_alpha": I_a, "I_beta": I_b,
+        "b": si(1.0, "ft", "m"),
+        "x_EA": -0.3,
+        "c": 1.0,
+        "m": m,
+        "S_alpha": si(0.483894, "slug", "kg"),
+        "S_beta": si(0.030243, "slug", "kg"),
+        "I_alpha": I_a,
+        "I_beta": I_b,
         # Table 1: K_h = 500 m, K_alpha = 2000 I_alpha, K_beta = 18000 I_beta (1/s^2 factors)
-        "K_h": 500 * m, "K_alpha": 2000 * I_a, "K_beta": 18000 * I_b,
-        "rho": si(0.002378, "slug/ft**3", "kg/m**3"), "V": si(400.0, "ft/s", "m/s"),
-        "wagner_alpha_1": 0.165, "wagner_alpha_2": 0.335,
-        "wagner_beta_1": 0.041, "wagner_beta_2": 0.32,
-        "kussner_alpha_1": 0.5, "kussner_alpha_2": 0.5,
-        "kussner_beta_1": 0.13, "kussner_beta_2": 1.0,
+        "K_h": 500 * m,
+        "K_alpha": 2000 * I_a,
+        "K_beta": 18000 * I_b,
+        "rho": si(0.002378, "slug/ft**3", "kg/m**3"),
+        "V": si(400.0, "ft/s", "m/s"),
+        "wagner_alpha_1": 0.165,
+        "wagner_alpha_2": 0.335,
+        "wagner_beta_1": 0.041,
+        "wagner_beta_2": 0.32,
+        "kussner_alpha_1": 0.5,
+        "kussner_alpha_2": 0.5,
+        "kussner_beta_1": 0.13,
+        "kussner_beta_2": 1.0,
     }
     for k, v in expected.items():
         assert p[k] == pytest.approx(v, rel=1e-6), k

@@ -51,6 +51,7 @@ laws and loads <= 1.4e-15; derivatives 3.9e-16; mode-change times
 (an event time's error is the state error over the crossing rate: ~1e-9
 N.m/m over >= 1000 N.m/m/s).
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -64,20 +65,20 @@ import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2EventInfo
 
-from wingflap.physics import actuator, model
-from wingflap.fmus import native as build_native
-from wingflap.check import checks as check
 from wingflap import declarations as decl
+from wingflap.check import checks as check
+from wingflap.fmus import native as build_native
+from wingflap.physics import actuator, model
 
 ME_MODELS = [m for m in build_native.available_models() if decl.declaration(m).model_exchange]
 TOOLS = check.SHARED_TOOLS
 needs_tools = pytest.mark.skipif(not TOOLS.is_dir(), reason=f"no {TOOLS} (the independent FMI hosts)")
 
-TOL_CVODE = 1e-12      # fmusim --tolerance and fmpy relative_tolerance (absolute: x nominal 1)
-RTOL_ME = 1e-6         # ME vs CS with continuous states, of each output's peak (see the docstring)
-RTOL_FEED = 1e-12      # ME vs CS without states: the same function of (nearly) the same inputs
-EVENT_TOL_S = 1e-10    # actuator mode-change times, ME (CVODE roots) vs the Python reference (s)
-H = 1e-3               # output interval (s)
+TOL_CVODE = 1e-12  # fmusim --tolerance and fmpy relative_tolerance (absolute: x nominal 1)
+RTOL_ME = 1e-6  # ME vs CS with continuous states, of each output's peak (see the docstring)
+RTOL_FEED = 1e-12  # ME vs CS without states: the same function of (nearly) the same inputs
+EVENT_TOL_S = 1e-10  # actuator mode-change times, ME (CVODE roots) vs the Python reference (s)
+H = 1e-3  # output interval (s)
 
 
 def built(native_fmu, model: str) -> Path:
@@ -89,6 +90,7 @@ def built(native_fmu, model: str) -> Path:
 
 # ------------------------------------------------------------ the hosts
 
+
 def write_input(path: Path, t, columns: dict) -> Path:
     """A CSV of inputs for fmuCheck -i and fmusim --input-file (quoted names)."""
     names = list(columns)
@@ -99,15 +101,34 @@ def write_input(path: Path, t, columns: dict) -> Path:
     return path
 
 
-def fmusim_me(fmu: Path, work: Path, stop: float, start_values: dict | None = None,
-              input_csv: Path | None = None, tol: float = TOL_CVODE) -> dict:
+def fmusim_me(
+    fmu: Path,
+    work: Path,
+    stop: float,
+    start_values: dict | None = None,
+    input_csv: Path | None = None,
+    tol: float = TOL_CVODE,
+) -> dict:
     """fmusim --interface-type me; {name: values at the output points}: the
     last row at each output time (after the event where one happened), and
     "rows": every row (events give two rows at their time)."""
     out = work / f"{fmu.stem}.me.csv"
     out.unlink(missing_ok=True)
-    cmd = [str(TOOLS / "fmusim"), "--interface-type", "me", "--solver", "cvode", "--tolerance", repr(tol),
-           "--stop-time", repr(stop), "--output-interval", repr(H), "--output-file", str(out)]
+    cmd = [
+        str(TOOLS / "fmusim"),
+        "--interface-type",
+        "me",
+        "--solver",
+        "cvode",
+        "--tolerance",
+        repr(tol),
+        "--stop-time",
+        repr(stop),
+        "--output-interval",
+        repr(H),
+        "--output-file",
+        str(out),
+    ]
     for name, value in (start_values or {}).items():
         cmd += ["--start-value", name, repr(value) if isinstance(value, float) else str(value)]
     if input_csv is not None:
@@ -129,13 +150,34 @@ def fmucheck_me(fmu: Path, work: Path, stop: float, input_csv: Path | None = Non
     """fmuCheck -k me (its explicit Euler at step H); check.fmucheck_verdict's verdict."""
     log, out, tmp = work / f"{fmu.stem}.me.log", work / f"{fmu.stem}.me.fmucheck.csv", work / "fmucheck.tmp"
     tmp.mkdir(exist_ok=True)
-    cmd = [str(TOOLS / "fmuCheck"), "-k", "me", "-l", "4", "-e", str(log), "-o", str(out), "-h", repr(H),
-           "-s", repr(stop), "-t", str(tmp)]
+    cmd = [
+        str(TOOLS / "fmuCheck"),
+        "-k",
+        "me",
+        "-l",
+        "4",
+        "-e",
+        str(log),
+        "-o",
+        str(out),
+        "-h",
+        repr(H),
+        "-s",
+        repr(stop),
+        "-t",
+        str(tmp),
+    ]
     if input_csv is not None:
         cmd += ["-i", str(input_csv)]
     p = subprocess.run([*cmd, str(fmu)], capture_output=True, text=True, timeout=120, env=check.portable_env())
-    r = dict(returncode=p.returncode, log=log.read_text(errors="replace") if log.is_file() else "",
-             csv=out, start=0.0, stop=stop, step=H)
+    r = dict(
+        returncode=p.returncode,
+        log=log.read_text(errors="replace") if log.is_file() else "",
+        csv=out,
+        start=0.0,
+        stop=stop,
+        step=H,
+    )
     return check.fmucheck_verdict(r)
 
 
@@ -148,8 +190,12 @@ class Slave:
         self.md = read_model_description(str(fmu))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.var = {v.name: v for v in self.md.modelVariables}
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(fmu), str(work / name)),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=extract(str(fmu), str(work / name)),
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         self.fmu.instantiate()
 
     def set(self, values: dict):
@@ -178,8 +224,9 @@ class Slave:
                 break
             h = t[k + 1] - tk
             if foh and inputs:
-                f.setRealInputDerivatives([self.vr[n] for n in inputs], [1] * len(inputs),
-                                          [(w[k + 1] - w[k]) / h for w in inputs.values()])
+                f.setRealInputDerivatives(
+                    [self.vr[n] for n in inputs], [1] * len(inputs), [(w[k + 1] - w[k]) / h for w in inputs.values()]
+                )
             f.doStep(currentCommunicationPoint=float(tk), communicationStepSize=float(h))
         f.terminate()
         f.freeInstance()
@@ -199,8 +246,8 @@ def assert_close(me: dict, cs: dict, names, rtol: float, what: str) -> dict:
 
 # --------------------------------------------------- the runs per model
 
-T = np.round(np.arange(0, 0.5 + H / 2, H), 12)       # output points of the runs (s)
-TS = T[:201]                                          # 0.2 s runs
+T = np.round(np.arange(0, 0.5 + H / 2, H), 12)  # output points of the runs (s)
+TS = T[:201]  # 0.2 s runs
 
 
 def plant_case():
@@ -209,8 +256,17 @@ def plant_case():
     zero).  Constant: fmusim's Model Exchange applies inputs at its output
     points only (not in the right-hand side), so a time-varying input would be
     held piecewise constant there, and CVODE not restarted at the jumps."""
-    params = {"V": 420 * decl.us_units()["ft"], "h_0": 0.01, "alpha_0": 0.01, "beta_dot_0": 0.5,
-              "zeta_beta": 0.01, "f_b_distribution": 1, "u": 2.0, "w_G": 0.3, "f_b": 20.0}
+    params = {
+        "V": 420 * decl.us_units()["ft"],
+        "h_0": 0.01,
+        "alpha_0": 0.01,
+        "beta_dot_0": 0.5,
+        "zeta_beta": 0.01,
+        "f_b_distribution": 1,
+        "u": 2.0,
+        "w_G": 0.3,
+        "f_b": 20.0,
+    }
     return params, T, {}
 
 
@@ -230,10 +286,10 @@ def feedthrough_case(model: str, gains: dict | None = None):
     ph = 2 * np.pi * 5.0 * t + 0.3
     if model in ("VelocityFeedback", "FLC"):
         return {}, t, {"h_dot": 3.0 * np.sin(ph), "alpha_dot": 4.0 * np.cos(1.3 * ph)}
-    if model == "FuzzyPD":       # y over +-2/sc1: through the rule base's sets and its clip
+    if model == "FuzzyPD":  # y over +-2/sc1: through the rule base's sets and its clip
         return {}, t, {"y": 0.02 * np.sin(ph), "y_dot": 0.3 * np.cos(1.3 * ph)}
     k5 = gains["K[5]"]
-    x5 = 30.0 * np.sin(ph) / k5            # s = K x swings over +-30 N.m/m
+    x5 = 30.0 * np.sin(ph) / k5  # s = K x swings over +-30 N.m/m
     x2 = 0.1 * np.cos(1.7 * ph)
     params = {"u_max": 10.0} if model == "LQR" else {"mode": 1, "delta": 10.0, "u_max": 10.0}
     return params, t, {"x[5]": x5, "x[2]": x2}
@@ -263,6 +319,7 @@ def case_of(model: str, fmu: Path, work: Path):
 
 # ---------------------------------------------------------------- tests
 
+
 def test_every_native_model_provides_model_exchange():
     """The issue: ME for the plant and every native model where it makes sense:
     all of them (a CS-only model would say why in its docs)."""
@@ -277,6 +334,7 @@ def test_model_description_declares_model_exchange(native_fmu, model):
     listed in InitialUnknowns); numberOfEventIndicators = the declaration's;
     fmpy's validation finds nothing."""
     from fmpy.validation import validate_fmu
+
     fmu = built(native_fmu, model)
     md = read_model_description(str(fmu))
     d = decl.declaration(model)
@@ -321,15 +379,26 @@ def test_fmpy_model_exchange_equals_co_simulation(native_fmu, model, tmp_path):
     plunge and pitch under a constant gust and hinge moment, the actuator
     under a command step beyond its limits, the pulse."""
     fmu = built(native_fmu, model)
-    params = {"WingFlap": {"V": 420 * decl.us_units()["ft"], "h_0": 0.01, "alpha_0": 0.01, "u": 2.0, "w_G": 0.3},
-              "Actuator": dict(actuator.REALISTIC, zeta=0.3, u_c=17.0),
-              "Disturbance": {"kind": 1, "P_m": 100.0, "t_p": 0.0617, "r": 1.5, "t_0": 0.0123}}[model]
+    params = {
+        "WingFlap": {"V": 420 * decl.us_units()["ft"], "h_0": 0.01, "alpha_0": 0.01, "u": 2.0, "w_G": 0.3},
+        "Actuator": dict(actuator.REALISTIC, zeta=0.3, u_c=17.0),
+        "Disturbance": {"kind": 1, "P_m": 100.0, "t_p": 0.0617, "r": 1.5, "t_0": 0.0123},
+    }[model]
     outputs = [v.name for v in decl.declaration(model).by_causality("output")]
     stop = 0.2
-    cs = simulate_fmu(str(fmu), fmi_type="CoSimulation", stop_time=stop, output_interval=H,
-                      start_values=params, output=outputs)
-    me = simulate_fmu(str(fmu), fmi_type="ModelExchange", stop_time=stop, output_interval=H,
-                      start_values=params, output=outputs, relative_tolerance=TOL_CVODE, record_events=False)
+    cs = simulate_fmu(
+        str(fmu), fmi_type="CoSimulation", stop_time=stop, output_interval=H, start_values=params, output=outputs
+    )
+    me = simulate_fmu(
+        str(fmu),
+        fmi_type="ModelExchange",
+        stop_time=stop,
+        output_interval=H,
+        start_values=params,
+        output=outputs,
+        relative_tolerance=TOL_CVODE,
+        record_events=False,
+    )
     np.testing.assert_allclose(me["time"], cs["time"], rtol=0, atol=1e-12)
     rtol = RTOL_ME if decl.declaration(model).states else RTOL_FEED
     worst = assert_close({n: me[n] for n in outputs}, {n: cs[n] for n in outputs}, outputs, rtol, f"{model}: fmpy ME")
@@ -355,24 +424,37 @@ def test_plant_model_exchange_converges_to_co_simulation(native_fmu, tmp_path):
 
 # ------------------------------------------------------- the derivatives
 
+
 class MEInstance:
     """One Model Exchange instance through fmpy's FMU2Model, its log kept
     (status, message); calls raise fmpy's FMICallException on fmi2Error."""
 
     def __init__(self, fmu: Path, work: Path, name: str = "me", kind: str = "me"):
-        from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+        from fmpy.fmi2 import (
+            calloc,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+            free,
+        )
+
         self.md = read_model_description(str(fmu))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.var = {v.name: v for v in self.md.modelVariables}
         self.nx, self.nz = self.md.numberOfContinuousStates, self.md.numberOfEventIndicators
         cls = FMU2Model if kind == "me" else FMU2Slave
-        self.fmu = cls(guid=self.md.guid, unzipDirectory=extract(str(fmu), str(work / name)),
-                       modelIdentifier=self.md.modelExchange.modelIdentifier, instanceName=name)
+        self.fmu = cls(
+            guid=self.md.guid,
+            unzipDirectory=extract(str(fmu), str(work / name)),
+            modelIdentifier=self.md.modelExchange.modelIdentifier,
+            instanceName=name,
+        )
         self.log = []
 
         def logger(env, inst, status, category, message):
             self.log.append((int(status), message.decode("utf-8", "replace")))
+
         self.cb = fmi2CallbackFunctions()
         self.cb.logger = fmi2CallbackLoggerTYPE(logger)
         self.cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -428,6 +510,7 @@ class MEInstance:
         """thunk must fail with fmi2Error (fmpy raises; a raw ctypes call
         returns the status) and log a message with the fragments."""
         from fmpy.fmi1 import FMICallException
+
         del self.log[:]
         try:
             status = thunk()
@@ -442,10 +525,16 @@ class MEInstance:
 def random_plant_parameters(rng) -> dict:
     """Parameters away from the defaults, as tests/test_plant_fmu.py draws them."""
     ft = decl.us_units()["ft"]
-    return {"V": float(rng.uniform(100, 500)) * ft, "x_EA": float(rng.uniform(-0.5, 0.0)),
-            "zeta_h": float(rng.uniform(0, 0.05)), "zeta_alpha": float(rng.uniform(0, 0.05)),
-            "zeta_beta": float(rng.uniform(0, 0.05)), "f_b_distribution": int(rng.integers(0, 2)),
-            "h_0": float(rng.normal(0, 0.01)), "alpha_0": float(rng.normal(0, 0.01))}
+    return {
+        "V": float(rng.uniform(100, 500)) * ft,
+        "x_EA": float(rng.uniform(-0.5, 0.0)),
+        "zeta_h": float(rng.uniform(0, 0.05)),
+        "zeta_alpha": float(rng.uniform(0, 0.05)),
+        "zeta_beta": float(rng.uniform(0, 0.05)),
+        "f_b_distribution": int(rng.integers(0, 2)),
+        "h_0": float(rng.normal(0, 0.01)),
+        "alpha_0": float(rng.normal(0, 0.01)),
+    }
 
 
 def test_plant_derivatives_are_A_x_plus_B_w(native_fmu, tmp_path):
@@ -487,6 +576,7 @@ def test_plant_derivatives_are_A_x_plus_B_w(native_fmu, tmp_path):
 
 # ------------------------------------------------------------------ events
 
+
 def disturbance_cases():
     return [  # (params, jump times, left and right f_b or w_G at the end)
         ({"kind": 1, "P_m": 100.0, "t_p": 0.0617, "r": 1.5, "t_0": 0.0123}, "f_b"),
@@ -513,6 +603,7 @@ def test_disturbance_jumps_are_time_events_at_the_exact_time(native_fmu, tmp_pat
     after it the right limit, which is what co-simulation gives at that time
     (right-continuous); wingflap.physics.loads is the oracle for both limits."""
     from wingflap.physics import loads
+
     fmu = built(native_fmu, "Disturbance")
     p, _ = disturbance_cases()[case]
     outs = ["f_b", "f_b_dot", "w_G", "w_G_dot"]
@@ -521,7 +612,7 @@ def test_disturbance_jumps_are_time_events_at_the_exact_time(native_fmu, tmp_pat
     info = m.start(p)
     announced = []
     t = 0.0
-    while info[4]:                                   # nextEventTimeDefined
+    while info[4]:  # nextEventTimeDefined
         t = info[5]
         announced.append(t)
         m.fmu.setTime(t)
@@ -530,15 +621,23 @@ def test_disturbance_jumps_are_time_events_at_the_exact_time(native_fmu, tmp_pat
         info = m.event_iteration()
         after = m.get(outs)
         m.fmu.enterContinuousTimeMode()
+
         def at(tt):
-            return np.array([float(np.asarray(y)) for y in loads.load(
-                full["kind"], tt, **{k: full[k] for k in ("P_m", "t_p", "r", "w_0", "L_g", "V", "t_0")})])
-        eps = 2e-9 * max(1.0, t)       # beyond loads.TIME_TOL = 1 ns: before the jump
+            return np.array(
+                [
+                    float(np.asarray(y))
+                    for y in loads.load(
+                        full["kind"], tt, **{k: full[k] for k in ("P_m", "t_p", "r", "w_0", "L_g", "V", "t_0")}
+                    )
+                ]
+            )
+
+        eps = 2e-9 * max(1.0, t)  # beyond loads.TIME_TOL = 1 ns: before the jump
         right = at(t)
-        left = 2 * at(t - eps) - at(t - 2 * eps)     # the left limit, extrapolated linearly
+        left = 2 * at(t - eps) - at(t - 2 * eps)  # the left limit, extrapolated linearly
         np.testing.assert_array_equal(after, right)
         np.testing.assert_allclose(before, left, rtol=1e-9, atol=1e-9)
-        if p["kind"] != 4:    # the 1-cos gust is smooth to first order at its ends (a kink of w_G_dot)
+        if p["kind"] != 4:  # the 1-cos gust is smooth to first order at its ends (a kink of w_G_dot)
             assert not np.array_equal(before, after)
     assert announced == jumps(p)
 
@@ -561,8 +660,13 @@ def test_disturbance_pulse_end_in_fmusim(native_fmu, tmp_path):
     assert len(on) == 2 and rows["f_b"][on[0]] == 0.0 and rows["f_b"][on[1]] == p["P_m"]
 
 
-MODE = {"free": actuator.FREE, "rate limit +u_dot_max": actuator.RATE_UP, "rate limit -u_dot_max": actuator.RATE_DOWN,
-        "position limit +u_max": actuator.POS_UP, "position limit -u_max": actuator.POS_DOWN}
+MODE = {
+    "free": actuator.FREE,
+    "rate limit +u_dot_max": actuator.RATE_UP,
+    "rate limit -u_dot_max": actuator.RATE_DOWN,
+    "position limit +u_max": actuator.POS_UP,
+    "position limit -u_max": actuator.POS_DOWN,
+}
 
 
 @pytest.mark.parametrize("u_c", [17.0, 20.0, 50.0, -25.0])
@@ -574,6 +678,7 @@ def test_actuator_mode_changes_match_the_python_reference(native_fmu, tmp_path, 
     wingflap/physics/actuator.py, in order, at the same times to EVENT_TOL_S, and the
     states match it at every output point to RTOL_ME."""
     import re
+
     fmu = built(native_fmu, "Actuator")
     P = dict(actuator.REALISTIC, zeta=0.3)
     ref = actuator.Actuator(**P)
@@ -581,10 +686,18 @@ def test_actuator_mode_changes_match_the_python_reference(native_fmu, tmp_path, 
     for _ in TS[1:]:
         u_ref.append(ref.step(u_c, 0.0, H)[0])
     log = []
-    me = simulate_fmu(str(fmu), fmi_type="ModelExchange", stop_time=float(TS[-1]), output_interval=H,
-                      start_values=dict(P, u_c=u_c), output=["u", "u_dot"], relative_tolerance=TOL_CVODE,
-                      record_events=False, debug_logging=True,
-                      logger=lambda *a: log.append(a[-1].decode()))
+    me = simulate_fmu(
+        str(fmu),
+        fmi_type="ModelExchange",
+        stop_time=float(TS[-1]),
+        output_interval=H,
+        start_values=dict(P, u_c=u_c),
+        output=["u", "u_dot"],
+        relative_tolerance=TOL_CVODE,
+        record_events=False,
+        debug_logging=True,
+        logger=lambda *a: log.append(a[-1].decode()),
+    )
     pat = re.compile(r"t = (\S+) s: (.+?) -> (.+?) \(u = ")
     events = [(float(g[0]), MODE[g[1]], MODE[g[2]]) for g in (pat.search(s).groups() for s in log if pat.search(s))]
     assert [(a, b) for _, a, b in events] == [(a, b) for _, a, b in ref.events], (events, ref.events)
@@ -614,14 +727,30 @@ def test_mbb_switches_in_model_exchange(native_fmu, tmp_path, mode, delta):
     if delta > 0:
         assert ((np.abs(cs["s"]) > delta) & (np.abs(cs["s"]) < 30)).any() and (np.abs(cs["s"]) < delta).any()
     sig = np.array(list(zip(t, *inputs.values())), dtype=[("time", float)] + [(n, float) for n in inputs])
-    fme = simulate_fmu(str(fmu), fmi_type="ModelExchange", stop_time=float(t[-1]), output_interval=H,
-                       start_values=params, input=sig, output=["u", "s"], record_events=False)
-    fcs = simulate_fmu(str(fmu), fmi_type="CoSimulation", stop_time=float(t[-1]), output_interval=H,
-                       start_values=params, input=sig, output=["u", "s"])
+    fme = simulate_fmu(
+        str(fmu),
+        fmi_type="ModelExchange",
+        stop_time=float(t[-1]),
+        output_interval=H,
+        start_values=params,
+        input=sig,
+        output=["u", "s"],
+        record_events=False,
+    )
+    fcs = simulate_fmu(
+        str(fmu),
+        fmi_type="CoSimulation",
+        stop_time=float(t[-1]),
+        output_interval=H,
+        start_values=params,
+        input=sig,
+        output=["u", "s"],
+    )
     assert np.array_equal(fme["u"][:-1], fcs["u"][1:]) and np.array_equal(fme["s"][:-1], fcs["s"][1:])
 
 
 # ------------------------------------------------- state machine, FMU state
+
 
 def test_interface_specific_calls_are_refused(native_fmu, tmp_path):
     """ME calls in a co-simulation instance, co-simulation calls in an ME
@@ -633,12 +762,15 @@ def test_interface_specific_calls_are_refused(native_fmu, tmp_path):
     cs.fmu.setupExperiment(startTime=0.0)
     cs.fmu.enterInitializationMode()
     buf = (c_double * 10)()
-    lib, comp = cs.fmu.dll, cs.fmu.component          # FMU2Slave wraps no ME function: raw calls
+    lib, comp = cs.fmu.dll, cs.fmu.component  # FMU2Slave wraps no ME function: raw calls
     lib.fmi2SetTime.argtypes = [c_void_p, c_double]
     for fn in ("fmi2GetContinuousStates", "fmi2GetNominalsOfContinuousStates", "fmi2GetDerivatives"):
         getattr(lib, fn).argtypes = [c_void_p, c_void_p, c_size_t]
-    cs.refused(lambda: lib.fmi2GetContinuousStates(comp, buf, 10), "fmi2GetContinuousStates",
-               "not available in a co-simulation instance")
+    cs.refused(
+        lambda: lib.fmi2GetContinuousStates(comp, buf, 10),
+        "fmi2GetContinuousStates",
+        "not available in a co-simulation instance",
+    )
     cs.fmu.reset()
     cs.fmu.setupExperiment(startTime=0.0)
     cs.fmu.enterInitializationMode()
@@ -658,17 +790,21 @@ def test_interface_specific_calls_are_refused(native_fmu, tmp_path):
     m = MEInstance(fmu, tmp_path)
     m.fmu.setupExperiment(startTime=0.0)
     m.fmu.enterInitializationMode()
-    m.fmu.exitInitializationMode()                      # Event Mode
-    ml = m.fmu.dll                                      # FMU2Model wraps no CS function: raw calls
+    m.fmu.exitInitializationMode()  # Event Mode
+    ml = m.fmu.dll  # FMU2Model wraps no CS function: raw calls
     ml.fmi2DoStep.argtypes = [c_void_p, c_double, c_double, c_int]
     ml.fmi2SetRealInputDerivatives.argtypes = [c_void_p, c_void_p, c_size_t, c_void_p, c_void_p]
     m.refused(lambda: ml.fmi2DoStep(m.fmu.component, 0.0, 1e-3, 1), "fmi2DoStep", "EventMode")
     m.fmu.reset()
     m.fmu.setupExperiment(startTime=0.0)
     m.fmu.enterInitializationMode()
-    m.refused(lambda: ml.fmi2SetRealInputDerivatives(m.fmu.component, (ctypes.c_uint * 1)(m.vr["u"]), 1,
-                                                     (c_int * 1)(1), (c_double * 1)(1.0)),
-              "fmi2SetRealInputDerivatives", "not available in a Model Exchange instance")
+    m.refused(
+        lambda: ml.fmi2SetRealInputDerivatives(
+            m.fmu.component, (ctypes.c_uint * 1)(m.vr["u"]), 1, (c_int * 1)(1), (c_double * 1)(1.0)
+        ),
+        "fmi2SetRealInputDerivatives",
+        "not available in a Model Exchange instance",
+    )
     m.fmu.reset()
     m.fmu.setupExperiment(startTime=0.0)
     m.fmu.enterInitializationMode()
@@ -685,13 +821,16 @@ def test_interface_specific_calls_are_refused(native_fmu, tmp_path):
     m.refused(lambda: m.fmu.setTime(math.inf), "fmi2SetTime", "not finite")
     m.fmu.reset()
     m.start()
-    m.refused(lambda: m.fmu.fmi2NewDiscreteStates(m.fmu.component, byref(fmi2EventInfo())),
-              "fmi2NewDiscreteStates", "ContinuousTimeMode")
+    m.refused(
+        lambda: m.fmu.fmi2NewDiscreteStates(m.fmu.component, byref(fmi2EventInfo())),
+        "fmi2NewDiscreteStates",
+        "ContinuousTimeMode",
+    )
     m.fmu.reset()
     m.start()
     m.refused(lambda: m.set({"state.h": 1.0}), "fmi2SetReal", "state.h", "fmi2SetContinuousStates")
     m.fmu.reset()
-    m.start()                                            # still Model Exchange after the resets
+    m.start()  # still Model Exchange after the resets
     assert len(m.dx()) == 10
     m.fmu.terminate()
     m.fmu.freeInstance()
@@ -714,7 +853,7 @@ def test_tunable_parameter_in_event_mode_only(native_fmu, tmp_path):
     m.fmu.enterContinuousTimeMode()
     plant = model.state_space({"alpha_0": 0.01, "V": 100.0})
     assert np.all(np.abs(m.dx() - plant.A @ x) <= 1e-12 * (np.abs(plant.A) @ np.abs(x)))
-    assert not np.allclose(model.state_space({"alpha_0": 0.01}).A @ x, plant.A @ x)   # V matters
+    assert not np.allclose(model.state_space({"alpha_0": 0.01}).A @ x, plant.A @ x)  # V matters
     m.fmu.freeInstance()
 
 
@@ -738,7 +877,7 @@ def test_fmu_state_in_continuous_time_mode_restores_mode_time_and_states(native_
     a.fmu.enterEventMode()
     a.event_iteration()
     a.fmu.enterContinuousTimeMode()
-    assert a.dx().tolist() == [P["u_dot_max"], 0.0]            # rate limited
+    assert a.dx().tolist() == [P["u_dot_max"], 0.0]  # rate limited
     a.fmu.setTime(t + 1e-4)
     a.set_x(a.x() + 1e-4 * a.dx())
     snap = (a.x(), a.dx(), a.z(), a.get(["u", "u_dot"]))
@@ -748,12 +887,12 @@ def test_fmu_state_in_continuous_time_mode_restores_mode_time_and_states(native_
     a.set_x([1.0, P["u_dot_max"]])
     a.fmu.enterEventMode()
     a.set({"u_c": -50.0})
-    a.event_iteration()                                         # the command reversed: free again
+    a.event_iteration()  # the command reversed: free again
     assert a.dx()[1] < 0.0
     a.fmu.setFMUstate(state)
     for got, want in zip((a.x(), a.dx(), a.z(), a.get(["u", "u_dot"])), snap):
         assert np.array_equal(got, want)
-    a.set_x(a.x())                                               # allowed: still in Continuous-Time Mode
+    a.set_x(a.x())  # allowed: still in Continuous-Time Mode
     b = MEInstance(fmu, tmp_path, "b")
     b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(blob))
     for got, want in zip((b.x(), b.dx(), b.z(), b.get(["u", "u_dot"])), snap):

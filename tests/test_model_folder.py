@@ -8,6 +8,7 @@ form u = -(g_h h_dot + g_alpha alpha_dot) (paper Eq. 22) in fmpy and in the
 package's C host (an importer that is not Python), and pytest's own collection
 (the per-model tests list MyLaw).
 """
+
 from __future__ import annotations
 
 import json
@@ -23,12 +24,11 @@ from wingflap.fmi import host
 from wingflap.paths import FMU_SRC, REPO
 
 NEW = "MyLaw"
-G_H, G_ALPHA = 3.0, 7.0          # the gains set in the runs below (N.s/m, N.m.s/m/rad)
+G_H, G_ALPHA = 3.0, 7.0  # the gains set in the runs below (N.s/m, N.m.s/m/rad)
 
 
 def _child(args, env, timeout=900):
-    r = subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env,
-                       timeout=timeout, cwd=REPO)
+    r = subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env, timeout=timeout, cwd=REPO)
     assert r.returncode == 0, f"{' '.join(args)} failed (rc {r.returncode}):\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
     return r
 
@@ -46,8 +46,7 @@ def new_model(tmp_path_factory):
     toml.write_text(text.replace('name = "VelocityFeedback"', f'name = "{NEW}"'))
     env = {**os.environ, "WINGFLAP_FMU_SRC": str(src)}
     dist = tmp / "dist"
-    out = _child(["build_fmu.py", "--dist", str(dist), "--flavour", "native", "--flavour", "fmi3",
-                  "--model", NEW], env)
+    out = _child(["build_fmu.py", "--dist", str(dist), "--flavour", "native", "--flavour", "fmi3", "--model", NEW], env)
     assert f"{NEW}.fmu" in out.stdout
     docs = tmp / "docs"
     docs.mkdir()
@@ -83,8 +82,13 @@ def test_fmpy_runs_it_as_the_law_says(new_model, version):
 
     _, dist, _ = new_model
     fmu = dist / f"{NEW}.fmu" if version == "2.0" else dist / "fmi3" / f"{NEW}.fmu"
-    res = fmpy.simulate_fmu(str(fmu), fmi_type="CoSimulation", stop_time=0.1, step_size=1e-3,
-                            start_values={"g_h": G_H, "g_alpha": G_ALPHA, "h_dot": 0.4, "alpha_dot": -0.2})
+    res = fmpy.simulate_fmu(
+        str(fmu),
+        fmi_type="CoSimulation",
+        stop_time=0.1,
+        step_size=1e-3,
+        start_values={"g_h": G_H, "g_alpha": G_ALPHA, "h_dot": 0.4, "alpha_dot": -0.2},
+    )
     assert np.allclose(res["u"], _closed_form(0.4, -0.2), rtol=1e-15, atol=0)
 
 
@@ -99,9 +103,16 @@ def test_the_c_host_runs_it_through_the_check_sequence(new_model, version, tmp_p
         zf.extractall(folder)
     exe = (host.compile_host3 if version == "3.0" else host.compile_host)(tmp_path)
     md = host.model_description(folder)
-    spec = host.spec_text(folder, md, stop=0.2, sets={"g_h": G_H, "g_alpha": G_ALPHA, "h_dot": 0.4,
-                                                      "alpha_dot": -0.2},
-                          wiggle=False, rounds=2, together=2, every=1)
+    spec = host.spec_text(
+        folder,
+        md,
+        stop=0.2,
+        sets={"g_h": G_H, "g_alpha": G_ALPHA, "h_dot": 0.4, "alpha_dot": -0.2},
+        wiggle=False,
+        rounds=2,
+        together=2,
+        every=1,
+    )
     (tmp_path / "spec").write_text(spec)
     r = host.run_spec(exe, tmp_path / "spec")
     assert r.ok, r.stdout[-2000:] + r.stderr[-2000:]
@@ -112,8 +123,13 @@ def test_the_c_host_runs_it_through_the_check_sequence(new_model, version, tmp_p
 def test_the_per_model_tests_list_it(new_model):
     """The tests that parametrise over the models collect MyLaw with no edit."""
     env, _, _ = new_model
-    files = ["tests/test_fmi3.py", "tests/test_platforms.py", "tests/test_state_machine.py",
-             "tests/test_native_robustness.py", "tests/test_source_builds.py"]
+    files = [
+        "tests/test_fmi3.py",
+        "tests/test_platforms.py",
+        "tests/test_state_machine.py",
+        "tests/test_native_robustness.py",
+        "tests/test_source_builds.py",
+    ]
     r = _child(["-m", "pytest", "--collect-only", "-q", "-p", "no:cacheprovider", *files], env, timeout=300)
     for f in files:
         ids = [line for line in r.stdout.splitlines() if line.startswith(f) and NEW in line]

@@ -22,6 +22,7 @@ its latest communication point (a state output: y(t_j) read before the sender
 steps; a feedthrough output: read after it stepped); delay N: the value N
 sender points earlier, the sender's initial output before that.
 """
+
 from __future__ import annotations
 
 import textwrap
@@ -37,9 +38,9 @@ from wingflap.fmus import native as build_native
 from wingflap.paths import SCENARIOS
 from wingflap.physics import control, loads, model
 
-H = 1e-3              # master (and plant) step, s
-R = 5                 # controller: 5 ms = 200 Hz
-ROUND_OFF = 1e-12     # relative to each signal's peak
+H = 1e-3  # master (and plant) step, s
+R = 5  # controller: 5 ms = 200 Hz
+ROUND_OFF = 1e-12  # relative to each signal's peak
 G_H, G_ALPHA = 15.0, 15.0
 PLANT_STATES = [f"plant.x[{k}]" for k in range(1, 11)]
 
@@ -54,19 +55,29 @@ def lqr_dist(native_dist):
     if "LQR" not in build_native.available_models():
         pytest.skip("the native LQR (fmu_src/LQR/model.c) is not there yet")
     folder = native_dist(["WingFlap", "VelocityFeedback", "Disturbance"])
-    try:     # next to the others (ensure_built leaves the up-to-date ones alone)
+    try:  # next to the others (ensure_built leaves the up-to-date ones alone)
         build_native.ensure_built(folder, models=["LQR"])
-    except build_native.BuildError as e:      # another helper's model, half-written
+    except build_native.BuildError as e:  # another helper's model, half-written
         pytest.skip(f"the native LQR does not build yet: {e}")
     return folder
 
 
-def vf_loop(path: Path, *, stop=0.5, algorithm="gauss-seidel", ctrl_step="5 ms", u_delay=0, y_delay=0,
-            master_step=f"step = {H!r}", load: str = "") -> Path:
+def vf_loop(
+    path: Path,
+    *,
+    stop=0.5,
+    algorithm="gauss-seidel",
+    ctrl_step="5 ms",
+    u_delay=0,
+    y_delay=0,
+    master_step=f"step = {H!r}",
+    load: str = "",
+) -> Path:
     """Plant (1 kHz) + VelocityFeedback (ctrl_step); u_delay on ctrl.u -> plant.u,
     y_delay on the plant's rates -> ctrl. No load: the response to alpha_0 = 0.01 rad."""
     step = f'step = "{ctrl_step}"' if ctrl_step else ""
-    path.write_text(textwrap.dedent(f"""
+    path.write_text(
+        textwrap.dedent(f"""
         name = "digital_vf"
         record = {PLANT_STATES + ["plant.u", "ctrl.u", "ctrl.h_dot"]!r}
         [master]
@@ -95,7 +106,9 @@ def vf_loop(path: Path, *, stop=0.5, algorithm="gauss-seidel", ctrl_step="5 ms",
         from = "ctrl.u"
         to = "plant.u"
         delay = {u_delay}
-    """).replace("'", '"') + load)
+    """).replace("'", '"')
+        + load
+    )
     return path
 
 
@@ -114,7 +127,7 @@ def sampled_data(plant, n_steps: int, r: int, h: float, law, delay: int, u_init:
     instants m r and applied `delay` controller samples later (u_init before), held.
     Returns (X, u_applied per step, u_computed per step)."""
     A, B = plant.A, plant.B
-    trans = [model.discretize(A, B, j * h)[:2] for j in range(r + 1)]   # Phi_{jh}, Gamma_{jh}
+    trans = [model.discretize(A, B, j * h)[:2] for j in range(r + 1)]  # Phi_{jh}, Gamma_{jh}
     X = np.empty((n_steps + 1, model.N_STATES))
     X[0] = plant.x0
     computed, applied, made = [], np.empty(n_steps), np.empty(n_steps)
@@ -125,8 +138,8 @@ def sampled_data(plant, n_steps: int, r: int, h: float, law, delay: int, u_init:
         for j in range(1, r + 1):
             Phi, G = trans[j]
             X[k + j] = Phi @ X[k] + G[:, 0] * u
-        applied[k:k + r] = u
-        made[k:k + r] = computed[m]
+        applied[k : k + r] = u
+        made[k : k + r] = computed[m]
     return X, applied, made
 
 
@@ -145,27 +158,32 @@ def run_both(sc):
     return nat
 
 
-@pytest.mark.parametrize("algorithm, u_delay, oracle_delay", [
-    ("gauss-seidel", 0, 0),
-    ("gauss-seidel", 1, 1),
-    # Jacobi: the controller's output is read at t_k before it steps, from the inputs
-    # of its previous sample -- one more sample of delay
-    ("jacobi", 0, 1),
-    ("jacobi", 1, 2),
-])
-def test_velocity_feedback_at_200_hz_is_the_exact_sampled_data_loop(tmp_path, mr_dist, algorithm, u_delay,
-                                                                   oracle_delay):
+@pytest.mark.parametrize(
+    "algorithm, u_delay, oracle_delay",
+    [
+        ("gauss-seidel", 0, 0),
+        ("gauss-seidel", 1, 1),
+        # Jacobi: the controller's output is read at t_k before it steps, from the inputs
+        # of its previous sample -- one more sample of delay
+        ("jacobi", 0, 1),
+        ("jacobi", 1, 2),
+    ],
+)
+def test_velocity_feedback_at_200_hz_is_the_exact_sampled_data_loop(
+    tmp_path, mr_dist, algorithm, u_delay, oracle_delay
+):
     sc = S.load(vf_loop(tmp_path / "vf.toml", algorithm=algorithm, u_delay=u_delay), dist=mr_dist)
     assert sc.fmus["ctrl"].ratio(H) == R
     res = run_both(sc)
     K = control.velocity_feedback_gain(G_H, G_ALPHA)
-    X, applied, made = sampled_data(plant_of(sc), len(res.time) - 1, R, H, lambda m, X: float(-K @ X[m * R]),
-                                    oracle_delay)
+    X, applied, made = sampled_data(
+        plant_of(sc), len(res.time) - 1, R, H, lambda m, X: float(-K @ X[m * R]), oracle_delay
+    )
     got = np.column_stack([res[q] for q in PLANT_STATES])
     assert rel_err(got, paper_states(sc, X)) < ROUND_OFF
     # row k+1 shows the input held over (t_k, t_k+1]; the controller's output its latest command
     assert rel_err(res["plant.u"][1:], applied) < ROUND_OFF
-    assert np.abs(applied).max() > 1e-2                          # the loop is closed (N.m/m)
+    assert np.abs(applied).max() > 1e-2  # the loop is closed (N.m/m)
     if algorithm == "gauss-seidel":
         assert rel_err(res["ctrl.u"][1:], made) < ROUND_OFF
     # the controller's input changes only at its instants (it reads at t = 5 m ms)
@@ -190,8 +208,9 @@ def test_delay_on_a_state_output_counts_sender_points(tmp_path, mr_dist):
     sc = S.load(vf_loop(tmp_path / "ydelay.toml", stop=0.3, y_delay=2), dist=mr_dist)
     res = run_both(sc)
     K = control.velocity_feedback_gain(G_H, G_ALPHA)
-    X, applied, _ = sampled_data(plant_of(sc), len(res.time) - 1, R, H,
-                                 lambda m, X: float(-K @ X[max(m * R - 2, 0)]), 0)
+    X, applied, _ = sampled_data(
+        plant_of(sc), len(res.time) - 1, R, H, lambda m, X: float(-K @ X[max(m * R - 2, 0)]), 0
+    )
     got = np.column_stack([res[q] for q in PLANT_STATES])
     assert rel_err(got, paper_states(sc, X)) < ROUND_OFF
     assert rel_err(res["plant.u"][1:], applied) < ROUND_OFF
@@ -200,8 +219,9 @@ def test_delay_on_a_state_output_counts_sender_points(tmp_path, mr_dist):
 def test_segments_change_the_ratio(tmp_path, mr_dist):
     """master.steps = 1 ms to 0.1 s, then 0.5 ms: the 5 ms controller has ratio 5, then 10,
     and still samples every 5 ms (step-wise exact oracle on the master's grid)."""
-    sc = S.load(vf_loop(tmp_path / "seg.toml", stop=0.2, master_step="steps = [[0.1, 1e-3], [0.2, 5e-4]]"),
-                dist=mr_dist)
+    sc = S.load(
+        vf_loop(tmp_path / "seg.toml", stop=0.2, master_step="steps = [[0.1, 1e-3], [0.2, 5e-4]]"), dist=mr_dist
+    )
     assert [sc.fmus["ctrl"].ratio(h) for _, h in sc.segments] == [5, 10]
     res = run_both(sc)
     plant = plant_of(sc)
@@ -212,7 +232,7 @@ def test_segments_change_the_ratio(tmp_path, mr_dist):
     X[0] = plant.x0
     u = 0.0
     for k in range(len(t) - 1):
-        if abs(t[k] / 5e-3 - round(t[k] / 5e-3)) < 1e-9:      # a controller instant
+        if abs(t[k] / 5e-3 - round(t[k] / 5e-3)) < 1e-9:  # a controller instant
             u = float(-K @ X[k])
         h = 1e-3 if k < 100 else 5e-4
         Phi, G = steps[h]
@@ -234,7 +254,8 @@ to = "plant.f_b"
 
 
 def open_loop(path: Path, load_step: str | None, derivative: bool, plant_step: str | None = None) -> Path:
-    path.write_text(textwrap.dedent(f"""
+    path.write_text(
+        textwrap.dedent(f"""
         name = "slow_load"
         record = {PLANT_STATES + ["plant.f_b", "load.f_b"]!r}
         [master]
@@ -246,8 +267,12 @@ def open_loop(path: Path, load_step: str | None, derivative: bool, plant_step: s
         [fmu.plant]
         fmu = "WingFlap"
         {f'step = "{plant_step}"' if plant_step else ""}
-    """).replace("'", '"') + BLAST.format(step=f'step = "{load_step}"' if load_step else "",
-                                          derivative='derivative = "load.f_b_dot"' if derivative else ""))
+    """).replace("'", '"')
+        + BLAST.format(
+            step=f'step = "{load_step}"' if load_step else "",
+            derivative='derivative = "load.f_b_dot"' if derivative else "",
+        )
+    )
     return path
 
 
@@ -281,7 +306,7 @@ def test_slow_state_output_is_held_from_its_latest_point(tmp_path, mr_dist):
     sc = S.load(open_loop(tmp_path / "z.toml", "5 ms", False), dist=mr_dist)
     res = run_both(sc)
     t = res.time
-    latest = t[(np.arange(len(t)) // R) * R]              # the load's latest point <= t_k
+    latest = t[(np.arange(len(t)) // R) * R]  # the load's latest point <= t_k
     f_latest = loads.pulse(latest, 20.0, 0.05, 1.0)
     np.testing.assert_array_equal(res["load.f_b"], f_latest)
     # plant.f_b at row k+1: the value held over (t_k, t_k+1], i.e. f at the point <= t_k
@@ -297,21 +322,22 @@ def test_slow_receiver_extrapolates_over_its_step(tmp_path, mr_dist):
     t5 = res.time[::R]
     X = exact_foh(plant_of(sc), t5, R * H)
     got = np.column_stack([res[q] for q in PLANT_STATES])
-    held = np.repeat(paper_states(sc, X), R, axis=0)[:len(res.time)]
+    held = np.repeat(paper_states(sc, X), R, axis=0)[: len(res.time)]
     assert rel_err(got, held) < ROUND_OFF
 
 
 def test_a_delay_breaks_an_algebraic_loop():
     """Two feedthrough outputs in a cycle cannot be ordered; one sample of delay on
     either connection removes that constraint."""
+
     def var(ft):
         return SimpleNamespace(depends_on_inputs=ft)
-    fmus = {n: SimpleNamespace(model=SimpleNamespace(variables={"y": var(True), "u": var(None)}))
-            for n in ("a", "b")}
+
+    fmus = {n: SimpleNamespace(model=SimpleNamespace(variables={"y": var(True), "u": var(None)})) for n in ("a", "b")}
 
     def conn(src, dst, delay):
-        return SimpleNamespace(src=(src, "y"), dst=(dst, "u"), delay=delay,
-                               source=f"{src}.y", target=f"{dst}.u")
+        return SimpleNamespace(src=(src, "y"), dst=(dst, "u"), delay=delay, source=f"{src}.y", target=f"{dst}.u")
+
     sc = SimpleNamespace(file="<test>", fmus=fmus, connections=[conn("a", "b", 0), conn("b", "a", 0)])
     with pytest.raises(S.ScenarioError, match="algebraic loop.*delay = 1"):
         master.step_order(sc)
@@ -337,8 +363,9 @@ def test_shipped_digital_lqr_is_its_exact_sampled_data_solution(lqr_dist):
     p = model.parameters(sc.fmus["plant"].parameters)
     plant = model.state_space(p)
     c = sc.fmus["ctrl"].parameters
-    design = control.lqr_design(p, q_disp=c.get("q_disp", 1.0), q_vel=c.get("q_vel", 0.0),
-                                q_lag=c.get("q_lag", 0.0), r_u=c.get("r_u", 1e-6))
+    design = control.lqr_design(
+        p, q_disp=c.get("q_disp", 1.0), q_vel=c.get("q_vel", 0.0), q_lag=c.get("q_lag", 0.0), r_u=c.get("r_u", 1e-6)
+    )
     K = design.K10 @ model.paper_state_matrix(p)
     lp = sc.fmus["load"].parameters
     t = res.time

@@ -16,6 +16,7 @@ Scales: u_max (else the command's peak) for u, u_dot_max (else the peak rate) fo
 u_dot.  Commands are piecewise linear with their kinks on the communication grid,
 i.e. exactly what first-order hold (fmi2SetRealInputDerivatives) passes.
 """
+
 from __future__ import annotations
 
 import math
@@ -28,17 +29,19 @@ from scipy.integrate import solve_ivp
 from wingflap.physics import actuator
 
 H = 1e-3
-WN = actuator.DEFAULTS["omega_n"]          # 2 pi 25 Hz
-REAL = actuator.REALISTIC                  # u_max 20 N.m/m, u_dot_max 1000 N.m/m/s
+WN = actuator.DEFAULTS["omega_n"]  # 2 pi 25 Hz
+REAL = actuator.REALISTIC  # u_max 20 N.m/m, u_dot_max 1000 N.m/m/s
 
 
 # ------------------------------------------------------------------ drivers
+
 
 class Servo:
     """The native FMU through fmpy, with a logger recording (status, message)."""
 
     def __init__(self, path, params: dict, name: str = "act"):
         from fmpy.fmi1 import FMICallException
+
         self.rs = RawSlave(str(path), name)
         self.s = self.rs.fmu
         self.vr = {v.name: v.valueReference for v in self.rs.md.modelVariables}
@@ -132,19 +135,24 @@ def run_reference(params, cmd: Command, t):
 
 # ----------------------------------------------- (a) closed-form responses
 
+
 def step_response(wn, z, t):
     """Unit step from rest: (y, y') of y'' + 2 z wn y' + wn^2 y = wn^2."""
     if z < 1:
         wd, e = wn * math.sqrt(1 - z * z), np.exp(-z * wn * t)
-        return (1 - e * (np.cos(wd * t) + z / math.sqrt(1 - z * z) * np.sin(wd * t)),
-                wn / math.sqrt(1 - z * z) * e * np.sin(wd * t))
+        return (
+            1 - e * (np.cos(wd * t) + z / math.sqrt(1 - z * z) * np.sin(wd * t)),
+            wn / math.sqrt(1 - z * z) * e * np.sin(wd * t),
+        )
     if z == 1:
         e = np.exp(-wn * t)
         return 1 - e * (1 + wn * t), wn * wn * t * e
     r = math.sqrt(z * z - 1)
     p1, p2 = wn * (z - r), wn * (z + r)
-    return (1 - (p2 * np.exp(-p1 * t) - p1 * np.exp(-p2 * t)) / (p2 - p1),
-            p1 * p2 * (np.exp(-p1 * t) - np.exp(-p2 * t)) / (p2 - p1))
+    return (
+        1 - (p2 * np.exp(-p1 * t) - p1 * np.exp(-p2 * t)) / (p2 - p1),
+        p1 * p2 * (np.exp(-p1 * t) - np.exp(-p2 * t)) / (p2 - p1),
+    )
 
 
 def ramp_response(wn, z, t):
@@ -182,6 +190,7 @@ def test_no_limits_step_and_ramp_equal_the_closed_form(native_fmu, zeta):
 
 
 # ------------------------------------------------ (b) the hybrid oracle
+
 
 def oracle(params, cmd: Command, t_out, rtol=1e-12, scale=(1.0, 1.0)):
     """The servo's hybrid semantics, integrated by solve_ivp (DOP853) with a
@@ -261,8 +270,8 @@ def oracle(params, cmd: Command, t_out, rtol=1e-12, scale=(1.0, 1.0)):
 
                 def f(t, y):
                     return [0.0, 0.0]
-            sol = solve_ivp(f, (t, tb), y, method="DOP853", rtol=rtol, atol=atol, events=evs,
-                            dense_output=True)
+
+            sol = solve_ivp(f, (t, tb), y, method="DOP853", rtol=rtol, atol=atol, events=evs, dense_output=True)
             t_end = sol.t[-1]
             for tt in t_out[(t_out >= t) & (t_out <= t_end)]:
                 out[float(tt)] = sol.sol(tt)
@@ -306,12 +315,13 @@ LIMITED = {
     "rate": (dict(omega_n=WN, zeta=0.7, u_dot_max=500.0), step_cmd(30.0, -25.0), {1, -1}),
     "position": (dict(omega_n=WN, zeta=0.7, u_max=20.0), step_cmd(30.0, -25.0), {2, -2}),
     "position-overshoot": (dict(omega_n=100.0, zeta=0.3, u_max=20.0), step_cmd(18.0, -18.0), {2, -2}),
-    "both-step": (dict(omega_n=WN, zeta=0.7, u_max=REAL["u_max"], u_dot_max=REAL["u_dot_max"]),
-                  step_cmd(30.0, -25.0), {1, -1, 2, -2}),
-    "both-overdamped": (dict(omega_n=WN, zeta=2.0, u_max=15.0, u_dot_max=800.0),
-                        step_cmd(30.0, -25.0), {1, -1, 2, -2}),
-    "both-critical": (dict(omega_n=WN, zeta=1.0, u_max=15.0, u_dot_max=800.0),
-                      step_cmd(30.0, -25.0), {1, -1, 2, -2}),
+    "both-step": (
+        dict(omega_n=WN, zeta=0.7, u_max=REAL["u_max"], u_dot_max=REAL["u_dot_max"]),
+        step_cmd(30.0, -25.0),
+        {1, -1, 2, -2},
+    ),
+    "both-overdamped": (dict(omega_n=WN, zeta=2.0, u_max=15.0, u_dot_max=800.0), step_cmd(30.0, -25.0), {1, -1, 2, -2}),
+    "both-critical": (dict(omega_n=WN, zeta=1.0, u_max=15.0, u_dot_max=800.0), step_cmd(30.0, -25.0), {1, -1, 2, -2}),
     "both-trapezoid": (dict(REAL), trapezoid(), {1, -1, 2, -2}),
 }
 
@@ -332,8 +342,9 @@ def test_limits_native_equals_reference_and_both_equal_the_ode_oracle(native_fmu
     assert visits <= {new for _, _, new in events}, events
     assert visits <= {new for _, new in oevents}, oevents
     e_ref = max(np.abs(un - ur).max() / su, np.abs(vn - vr).max() / sv)
-    e_ora = max(np.abs(un - uo).max() / su, np.abs(vn - vo).max() / sv,
-                np.abs(ur - uo).max() / su, np.abs(vr - vo).max() / sv)
+    e_ora = max(
+        np.abs(un - uo).max() / su, np.abs(vn - vo).max() / sv, np.abs(ur - uo).max() / su, np.abs(vr - vo).max() / sv
+    )
     assert e_ref <= 1e-12, e_ref
     assert e_ora <= 1e-9, e_ora
     # the limits hold at every communication point
@@ -357,6 +368,7 @@ def test_reference_event_times_equal_the_oracle_s():
 
 
 # ---------------------------------------------- (c) step-size independence
+
 
 @pytest.mark.parametrize("case", ["both-trapezoid", "both-sine", "rate", "position-overshoot"])
 def test_states_do_not_depend_on_the_communication_step(native_fmu, case):
@@ -396,7 +408,7 @@ def test_long_steps_span_several_limit_events(native_fmu, case):
     uc, vc = run_native(path, params, cmd, coarse)
     _, _, events = run_reference(params, cmd, coarse)
     inside = [te for te, _, _ in events if np.min(np.abs(coarse - te)) > 1e-9]
-    assert len(inside) >= 3                               # mode changes inside the long steps
+    assert len(inside) >= 3  # mode changes inside the long steps
     su, sv = scales(params, cmd, np.abs(vf).max())
     err = max(np.abs(uf[::50] - uc).max() / su, np.abs(vf[::50] - vc).max() / sv)
     assert err <= 1e-12, err
@@ -408,7 +420,7 @@ def test_random_steps_equal_the_reference_and_the_oracle(native_fmu):
     rng = np.random.default_rng(3)
     t = np.concatenate([[0.0], np.cumsum(rng.uniform(5e-5, 3e-3, 150))])
     params, cmd, _ = LIMITED["both-step"]
-    cmd = Command.steps([0.0, t[60]], [30.0, -25.0], 1.0)     # the jump on a communication point
+    cmd = Command.steps([0.0, t[60]], [30.0, -25.0], 1.0)  # the jump on a communication point
     un, vn = run_native(native_fmu("Actuator"), params, cmd, t)
     ur, vr, _ = run_reference(params, cmd, t)
     uo, vo, _ = oracle(params, cmd, t, scale=(20.0, 1000.0))
@@ -417,6 +429,7 @@ def test_random_steps_equal_the_reference_and_the_oracle(native_fmu):
 
 
 # ------------------------------------------------------- FMI behaviour
+
 
 def test_outputs_are_states_and_survive_an_fmu_state_restore(native_fmu):
     """No feedthrough: setting u_c changes nothing until a step. A state saved
@@ -428,7 +441,7 @@ def test_outputs_are_states_and_survive_an_fmu_state_restore(native_fmu):
     assert a.out() == (0.0, 0.0)
     for _ in range(5):
         a.step(30.0, 0.0, H)
-    assert a.out()[1] == 1000.0                         # on the rate limit
+    assert a.out()[1] == 1000.0  # on the rate limit
     state = a.s.getFMUstate()
     t_saved = a.t
     first = [a.step(30.0, 0.0, H) for _ in range(40)]
@@ -455,16 +468,21 @@ def test_zero_limits_mean_none(native_fmu):
 # --------------------------------------------------- (d) bad parameters
 
 BAD = [
-    (dict(omega_n=0.0), "omega_n"), (dict(omega_n=-1.0), "omega_n"), (dict(zeta=0.0), "zeta"),
-    (dict(zeta=-0.5), "zeta"), (dict(u_max=-1.0), "u_max"), (dict(u_dot_max=-2.0), "u_dot_max"),
-    (dict(omega_n=1e200), "omega_n"), (dict(zeta=1e300), "zeta"),
+    (dict(omega_n=0.0), "omega_n"),
+    (dict(omega_n=-1.0), "omega_n"),
+    (dict(zeta=0.0), "zeta"),
+    (dict(zeta=-0.5), "zeta"),
+    (dict(u_max=-1.0), "u_max"),
+    (dict(u_dot_max=-2.0), "u_dot_max"),
+    (dict(omega_n=1e200), "omega_n"),
+    (dict(zeta=1e300), "zeta"),
 ]
 
 
 @pytest.mark.parametrize("bad, name", BAD, ids=str)
 def test_bad_parameters_are_refused_naming_them(native_fmu, bad, name):
     a = Servo(native_fmu("Actuator"), bad, name="bad")
-    assert a.status == 3                                  # fmi2Error
+    assert a.status == 3  # fmi2Error
     msgs = [m for _, m in a.rs.log]
     assert any(f"{name} = " in m and "fmi2ExitInitializationMode" in m for m in msgs), msgs
     a.close()

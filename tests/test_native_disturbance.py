@@ -14,6 +14,7 @@ outputs against central differences of the values.  Bad parameters: refused with
 fmi2Error and loads.check_load's message, and accepted where check_load accepts
 them.
 """
+
 from __future__ import annotations
 
 import math
@@ -22,8 +23,8 @@ import numpy as np
 import pytest
 from raw_fmi import RawSlave
 
-from wingflap.physics import loads
 from wingflap import declarations as decl
+from wingflap.physics import loads
 
 OUTS = ("f_b", "f_b_dot", "w_G", "w_G_dot")
 PARAMS = ("P_m", "t_p", "r", "w_0", "L_g", "V", "t_0")
@@ -33,10 +34,10 @@ CASES = [
     dict(kind=1, P_m=150.0, t_p=0.02, r=1.0, t_0=0.005),
     dict(kind=1, P_m=1.7, t_p=0.013, r=1.37, t_0=0.0031),
     dict(kind=1, P_m=-80.0, t_p=0.02, r=2.0),
-    dict(kind=1, P_m=100.0, t_p=0.1, r=1.0, t_0=0.3),      # jumps at 0.1 + 0.1 + 0.1 and ...
-    dict(kind=1, P_m=100.0, t_p=0.1, r=2.0, t_0=0.2),      # ... at 0.2 + 2 * 0.1: accumulated times
+    dict(kind=1, P_m=100.0, t_p=0.1, r=1.0, t_0=0.3),  # jumps at 0.1 + 0.1 + 0.1 and ...
+    dict(kind=1, P_m=100.0, t_p=0.1, r=2.0, t_0=0.2),  # ... at 0.2 + 2 * 0.1: accumulated times
     dict(kind=2, P_m=60.0, t_0=0.01),
-    dict(kind=2, P_m=-60.0, t_0=0.3),                       # -0.0 before the onset
+    dict(kind=2, P_m=-60.0, t_0=0.3),  # -0.0 before the onset
     dict(kind=3, w_0=2.0, t_0=0.01),
     dict(kind=3, w_0=-1.5, t_0=0.7),
     dict(kind=4, w_0=3.0, L_g=3.0, V=100.0, t_0=0.005),
@@ -67,8 +68,8 @@ class Disturbance:
 
     def step(self, h: float) -> None:
         self.s.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
-        self.t = self.t + h                   # the glue's time: t + h, as here
-        assert self.s.getRealStatus(2) == self.t     # fmi2LastSuccessfulTime
+        self.t = self.t + h  # the glue's time: t + h, as here
+        assert self.s.getRealStatus(2) == self.t  # fmi2LastSuccessfulTime
 
     def close(self):
         self.s.terminate()
@@ -120,7 +121,7 @@ def assert_equals_loads(params, ts, ys):
     f = loads.load_function(kind, **p)
     scalar = np.array([f(float(t)) for t in ts])
     vector = np.array(loads.load(kind, ts, **p)).T
-    assert np.array_equal(bits(scalar), bits(vector))    # loads' own two forms (its test)
+    assert np.array_equal(bits(scalar), bits(vector))  # loads' own two forms (its test)
     if kind != 4:
         assert np.array_equal(bits(ys), bits(scalar)), "native != loads.load_function"
         return
@@ -141,14 +142,17 @@ def test_every_kind_equals_loads_bit_for_bit_on_fixed_steps(native_fmu, params):
     assert sum([0.1] * 3) != 0.3
 
 
-@pytest.mark.parametrize("params", [c for c in CASES if c["kind"] != 0],
-                         ids=lambda p: "-".join(f"{k}{v}" for k, v in p.items()))
+@pytest.mark.parametrize(
+    "params", [c for c in CASES if c["kind"] != 0], ids=lambda p: "-".join(f"{k}{v}" for k, v in p.items())
+)
 def test_every_kind_equals_loads_bit_for_bit_within_time_tol_of_the_jumps(native_fmu, params):
     """Variable steps that land at every jump and 2e-9, 1e-9, 5e-10 s either side
     of it (inside and outside TIME_TOL = 1e-9: within it a time counts as the
     jump), and at random times."""
-    targets = sorted({e + dt for e in jumps(params) for dt in (-2e-9, -1e-9, -5e-10, 0.0, 5e-10, 1e-9, 2e-9)}
-                     | set(np.random.default_rng(params["kind"]).uniform(1e-4, 1.0, 40)))
+    targets = sorted(
+        {e + dt for e in jumps(params) for dt in (-2e-9, -1e-9, -5e-10, 0.0, 5e-10, 1e-9, 2e-9)}
+        | set(np.random.default_rng(params["kind"]).uniform(1e-4, 1.0, 40))
+    )
     targets = [t for t in targets if t > 0]
     steps = np.diff([0.0] + targets)
     ts, ys = run(native_fmu("Disturbance"), params, steps)
@@ -187,12 +191,13 @@ def test_values_at_chosen_points_from_the_formulas(native_fmu):
     w0, tg = 3.0, 0.04
     assert ys[1, 2] == pytest.approx(w0 / 2, rel=1e-15) and ys[1, 3] == pytest.approx(math.pi * w0 / tg, rel=1e-15)
     assert ys[2, 2] == pytest.approx(w0, rel=1e-15) and abs(ys[2, 3]) < 1e-13
-    assert ys[3, 2] == 0.0 and ys[3, 3] == 0.0           # after the gust (right-continuous)
+    assert ys[3, 2] == 0.0 and ys[3, 3] == 0.0  # after the gust (right-continuous)
 
 
-@pytest.mark.parametrize("params, col", [
-    (dict(kind=1, P_m=150.0, t_p=0.02, r=1.6, t_0=0.005), 0),
-    (dict(kind=4, w_0=3.0, L_g=3.0, V=100.0, t_0=0.005), 2)])
+@pytest.mark.parametrize(
+    "params, col",
+    [(dict(kind=1, P_m=150.0, t_p=0.02, r=1.6, t_0=0.005), 0), (dict(kind=4, w_0=3.0, L_g=3.0, V=100.0, t_0=0.005), 2)],
+)
 def test_derivative_outputs_are_the_right_derivatives(native_fmu, params, col):
     """f_b_dot, w_G_dot against central differences of the FMU's own values
     (steps of 1e-6 s around points away from the jumps): independent of the
@@ -203,7 +208,7 @@ def test_derivative_outputs_are_the_right_derivatives(native_fmu, params, col):
     for t in np.linspace(e[0] + 1e-4, e[1] - 1e-4, 15):
         d.step(t - eps - d.t)
         y0 = d.out()
-        d.step(2 * eps)            # t + eps, from t - eps (the FMU's times)
+        d.step(2 * eps)  # t + eps, from t - eps (the FMU's times)
         y2 = d.out()
         dt = 2 * eps
         fd = (y2[col] - y0[col]) / dt
@@ -215,15 +220,23 @@ def test_derivative_outputs_are_the_right_derivatives(native_fmu, params, col):
 
 # Parameters refused by loads.check_load (kind, bad values) ...
 BAD = [
-    dict(kind=1, t_p=0.0), dict(kind=1, t_p=-1.0), dict(kind=1, r=2.5), dict(kind=1, r=0.999),
-    dict(kind=4, L_g=-1.0), dict(kind=4, L_g=0.0), dict(kind=4, V=0.0), dict(kind=4, V=-5.0),
-    dict(kind=4, L_g=1e-300, V=1e300),           # t_g underflows to 0
-    dict(kind=4, L_g=1e300, V=1e-300),           # t_g overflows to inf
+    dict(kind=1, t_p=0.0),
+    dict(kind=1, t_p=-1.0),
+    dict(kind=1, r=2.5),
+    dict(kind=1, r=0.999),
+    dict(kind=4, L_g=-1.0),
+    dict(kind=4, L_g=0.0),
+    dict(kind=4, V=0.0),
+    dict(kind=4, V=-5.0),
+    dict(kind=4, L_g=1e-300, V=1e300),  # t_g underflows to 0
+    dict(kind=4, L_g=1e300, V=1e-300),  # t_g overflows to inf
 ]
 # ... and the same values where the chosen kind does not use them (accepted).
 UNUSED = [
-    dict(kind=0, t_p=0.0, r=2.5, L_g=-1.0, V=0.0), dict(kind=2, t_p=-1.0, r=9.0, L_g=0.0, V=-1.0),
-    dict(kind=3, t_p=0.0, r=0.5, L_g=-1.0, V=0.0), dict(kind=4, t_p=-1.0, r=3.0, L_g=25.0, V=125.0),
+    dict(kind=0, t_p=0.0, r=2.5, L_g=-1.0, V=0.0),
+    dict(kind=2, t_p=-1.0, r=9.0, L_g=0.0, V=-1.0),
+    dict(kind=3, t_p=0.0, r=0.5, L_g=-1.0, V=0.0),
+    dict(kind=4, t_p=-1.0, r=3.0, L_g=25.0, V=125.0),
     dict(kind=1, t_p=0.1, r=1.5, L_g=-1.0, V=0.0),
 ]
 
@@ -233,6 +246,7 @@ def refused(path, params):
     that failed, or 0, and the messages logged).  A non-finite value is refused
     by fmi2SetReal already, the other checks by fmi2ExitInitializationMode."""
     from fmpy.fmi1 import FMICallException
+
     rs = RawSlave(str(path), "bad")
     s = rs.fmu
     vr = {v.name: v.valueReference for v in rs.md.modelVariables}
@@ -259,7 +273,7 @@ def test_bad_parameters_are_refused_with_loads_message(native_fmu, bad):
     with pytest.raises(ValueError) as e:
         loads.check_load(kind, **p)
     status, log = refused(native_fmu("Disturbance"), bad)
-    assert status == 3                                   # fmi2Error
+    assert status == 3  # fmi2Error
     assert any(str(e.value) in m and "fmi2ExitInitializationMode" in m for m in log), (str(e.value), log)
     given = [k for k in bad if k != "kind"]
     name = given[0] if len(given) == 1 else "t_g"
@@ -269,18 +283,25 @@ def test_bad_parameters_are_refused_with_loads_message(native_fmu, bad):
 @pytest.mark.parametrize("params", UNUSED, ids=str)
 def test_parameters_the_kind_does_not_use_are_not_checked(native_fmu, params):
     kind, p = split(params)
-    loads.check_load(kind, **p)                          # loads accepts them ...
+    loads.check_load(kind, **p)  # loads accepts them ...
     ts, ys = run(native_fmu("Disturbance"), params, [0.05] * 10)
-    assert_equals_loads(params, ts, ys)                  # ... and so does the FMU
+    assert_equals_loads(params, ts, ys)  # ... and so does the FMU
 
 
-@pytest.mark.parametrize("bad, needle", [
-    (dict(kind=9), "kind = 9"), (dict(kind=-1), "kind = -1"),
-    (dict(kind=1, P_m=math.nan), "P_m = nan"), (dict(kind=4, w_0=math.inf), "w_0 = inf"),
-    (dict(kind=2, t_0=-math.inf), "t_0 = -inf"),
-    # the declaration's finiteness covers parameters the kind does not use too
-    # (loads would accept these: the one intended difference)
-    (dict(kind=3, P_m=math.nan), "P_m = nan"), (dict(kind=2, L_g=math.inf), "L_g = inf")])
+@pytest.mark.parametrize(
+    "bad, needle",
+    [
+        (dict(kind=9), "kind = 9"),
+        (dict(kind=-1), "kind = -1"),
+        (dict(kind=1, P_m=math.nan), "P_m = nan"),
+        (dict(kind=4, w_0=math.inf), "w_0 = inf"),
+        (dict(kind=2, t_0=-math.inf), "t_0 = -inf"),
+        # the declaration's finiteness covers parameters the kind does not use too
+        # (loads would accept these: the one intended difference)
+        (dict(kind=3, P_m=math.nan), "P_m = nan"),
+        (dict(kind=2, L_g=math.inf), "L_g = inf"),
+    ],
+)
 def test_declared_checks_kind_choices_and_finiteness(native_fmu, bad, needle):
     status, log = refused(native_fmu("Disturbance"), bad)
     assert status == 3

@@ -14,6 +14,7 @@ on all 601 points:
 - a closed loop with the native plant at V_F, compared with the linearisation
   (eigenvalues of the plant under velocity feedback with the FLC's slope).
 """
+
 from __future__ import annotations
 
 import math
@@ -26,11 +27,12 @@ from raw_fmi import RawSlave
 
 from wingflap.physics import control, model
 
-H = 1e-3                      # communication step (s)
-DEFAULT = (0.2, 0.2, 20.0)    # the declared starts of sc1 (s/m), sc2 (s/rad), sc3 (N.m/m)
+H = 1e-3  # communication step (s)
+DEFAULT = (0.2, 0.2, 20.0)  # the declared starts of sc1 (s/m), sc2 (s/rad), sc3 (N.m/m)
 
 
 # ------------------------------------------------------------------ helpers
+
 
 class Fmu:
     """An instantiated FMU in step mode with name-based access (fmpy)."""
@@ -38,8 +40,12 @@ class Fmu:
     def __init__(self, path, name: str, params: dict | None = None, unzipped: str | None = None):
         self.md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipped or extract(str(path)),
-                               modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.slave = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=unzipped or extract(str(path)),
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         self.slave.instantiate()
         self.slave.setupExperiment(startTime=0.0)
         self.slave.enterInitializationMode()
@@ -80,7 +86,7 @@ def reference(sc, h_dot, alpha_dot) -> np.ndarray:
     601-point numpy inference holds n x 5 x 601 arrays)."""
     f = control.FuzzyController(*sc)
     h, a = np.ravel(h_dot), np.ravel(alpha_dot)
-    out = np.concatenate([np.atleast_1d(f(h[i:i + 1000], a[i:i + 1000])) for i in range(0, h.size, 1000)])
+    out = np.concatenate([np.atleast_1d(f(h[i : i + 1000], a[i : i + 1000])) for i in range(0, h.size, 1000)])
     return out.reshape(np.shape(h_dot))
 
 
@@ -108,10 +114,11 @@ def boundary_values() -> np.ndarray:
     and +-3/4, clip at +-1), each also 1 ulp either side, and far outside."""
     e = np.arange(-10, 11) / 8.0
     e = np.concatenate([e, np.nextafter(e, -np.inf), np.nextafter(e, np.inf), [-1e300, 1e300, 1e-300, -1e-300]])
-    return np.unique(e)          # sorted; the set is symmetric, so e[::-1] == -e
+    return np.unique(e)  # sorted; the set is symmetric, so e[::-1] == -e
 
 
 # ------------------------------------------------------------------ the law
+
 
 @pytest.mark.parametrize("sc", [DEFAULT, (1.0, 1.0, 1.0), (-0.7, 3.0, 5.0), (1e-3, 50.0, 1e4), (4.0, -0.05, 0.0)])
 def test_equals_the_python_law_on_random_inputs(flc_path, unzipped, sc):
@@ -121,8 +128,9 @@ def test_equals_the_python_law_on_random_inputs(flc_path, unzipped, sc):
     rng = np.random.default_rng(2)
     n = 1500
     # scaled inputs e = sc h uniform over [-1.3, 1.3], plus a log-spread of sizes
-    e = np.concatenate([rng.uniform(-1.3, 1.3, (n, 2)),
-                        rng.choice([-1, 1], (n, 2)) * 10.0 ** rng.uniform(-8, 2, (n, 2))])
+    e = np.concatenate(
+        [rng.uniform(-1.3, 1.3, (n, 2)), rng.choice([-1, 1], (n, 2)) * 10.0 ** rng.uniform(-8, 2, (n, 2))]
+    )
     h, a = e[:, 0] / sc[0], e[:, 1] / sc[1]
     f = Flc(flc_path, "random", dict(zip(("sc1", "sc2", "sc3"), sc)), unzipped)
     u = f.u(h, a)
@@ -152,6 +160,7 @@ def skfuzzy_system():
     control.FLC_UNIVERSE (built as in tests/test_controllers.py)."""
     skfuzzy = pytest.importorskip("skfuzzy")
     from skfuzzy import control as ctrl
+
     e = np.linspace(-1, 1, 401)
     e1 = ctrl.Antecedent(e, "e1")
     e2 = ctrl.Antecedent(e, "e2")
@@ -159,8 +168,11 @@ def skfuzzy_system():
     for var in (e1, e2, z):
         for name, c in zip(control.FLC_SETS, control.FLC_CENTRES):
             var[name] = skfuzzy.trimf(var.universe, [c - 0.5, c, c + 0.5])
-    rules = [ctrl.Rule(e1[a] & e2[b], z[control.FLC_SETS[control.FLC_RULES[i, j]]])
-             for i, a in enumerate(control.FLC_SETS) for j, b in enumerate(control.FLC_SETS)]
+    rules = [
+        ctrl.Rule(e1[a] & e2[b], z[control.FLC_SETS[control.FLC_RULES[i, j]]])
+        for i, a in enumerate(control.FLC_SETS)
+        for j, b in enumerate(control.FLC_SETS)
+    ]
     return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
 
 
@@ -186,23 +198,23 @@ def test_control_surface_properties(unit):
     sign(u) = -sign(e1 + e2) (never the wrong sign; u = 0 where |e1 + e2| is below
     the memberships' rounding, ~1e-16), u decreasing along the axes, non-increasing
     along the diagonal."""
-    for e in (np.arange(-40, 41) / 40, boundary_values()):     # e[::-1] == -e exactly
+    for e in (np.arange(-40, 41) / 40, boundary_values()):  # e[::-1] == -e exactly
         assert np.array_equal(e[::-1], -e)
         E1, E2 = np.meshgrid(e, e, indexing="ij")
         u = unit.u(E1, E2)
-        assert np.array_equal(u, -u[::-1, ::-1])             # odd: e is symmetric about 0
-        assert np.array_equal(u, u.T)                        # symmetric in (e1, e2)
+        assert np.array_equal(u, -u[::-1, ::-1])  # odd: e is symmetric about 0
+        assert np.array_equal(u, u.T)  # symmetric in (e1, e2)
         assert np.all(np.abs(u) <= 1.0)
         s = np.clip(E1, -1, 1) + np.clip(E2, -1, 1)
         assert np.all(u * s <= 0) and np.all(u[s == 0] == 0)
-        big = np.abs(s) > 1e-12     # below ~1e-16 rounding of the memberships gives u = 0
+        big = np.abs(s) > 1e-12  # below ~1e-16 rounding of the memberships gives u = 0
         assert np.all(np.sign(u[big]) == -np.sign(s[big]))
     assert unit.u(1.0, 1.0) == -1.0 and unit.u(-1.0, -1.0) == 1.0 and unit.u(7.0, 3.0) == -1.0
     e = np.arange(-100, 101) / 100
     zero = np.zeros_like(e)
     for along in (unit.u(e, zero), unit.u(zero, e)):
         assert np.all(np.diff(along) < 0)
-    diagonal = unit.u(e, e)          # saturated (only PB or NB fires) for |e| >= 1/2
+    diagonal = unit.u(e, e)  # saturated (only PB or NB fires) for |e| >= 1/2
     assert np.all(np.diff(diagonal) <= 0) and np.all(diagonal[np.abs(e) >= 0.5] == -np.sign(e[np.abs(e) >= 0.5]))
 
 
@@ -227,6 +239,7 @@ def test_sign_holds_for_small_sums(unit):
 
 # ------------------------------------------------------------------ the FMU
 
+
 def test_tunable_scalings_changed_between_steps_take_effect(flc_path, unzipped):
     """sc1, sc2, sc3 set in step mode: the next u is the law with the new values;
     setting the old values back gives the old u bit for bit (no hidden state)."""
@@ -249,11 +262,14 @@ def test_tunable_scalings_changed_between_steps_take_effect(flc_path, unzipped):
     f.close()
 
 
-@pytest.mark.parametrize("name, value, match", [
-    ("sc3", -1.0, "parameter sc3 = -1.0 must be >= 0"),
-    ("sc1", math.inf, "parameter sc1 = inf is not finite"),
-    ("h_dot", math.nan, "input h_dot = nan is not finite"),
-])
+@pytest.mark.parametrize(
+    "name, value, match",
+    [
+        ("sc3", -1.0, "parameter sc3 = -1.0 must be >= 0"),
+        ("sc1", math.inf, "parameter sc1 = inf is not finite"),
+        ("h_dot", math.nan, "input h_dot = nan is not finite"),
+    ],
+)
 def test_bad_value_in_step_mode_is_refused_and_named(flc_path, name, value, match):
     rs = RawSlave(str(flc_path), f"bad_{name}")
     s, vr = rs.fmu, {v.name: v.valueReference for v in rs.md.modelVariables}
@@ -270,6 +286,7 @@ def test_bad_value_in_step_mode_is_refused_and_named(flc_path, name, value, matc
 
 def test_model_description(flc_path):
     from fmpy.validation import validate_fmu
+
     assert validate_fmu(str(flc_path)) == []
     md = read_model_description(str(flc_path))
     by = {v.name: v for v in md.modelVariables}
@@ -281,6 +298,7 @@ def test_model_description(flc_path):
 
 
 # ------------------------------------------------------------------ closed loop
+
 
 def decay_rate_of_peaks(t, y, t_from: float) -> float:
     """Decay rate (1/s, positive: decay) of a least-squares line through
@@ -334,7 +352,7 @@ def test_closed_loop_with_the_native_plant_decays(native_fmu, flc_path):
     V = flutter_speed(model.default_parameters())
     extra = {"zeta_beta": 0.02}
     plant = model.state_space(V=V, **extra)
-    assert abs(control.decay_rate(model.eigenvalues(V=V, **extra))) < 0.02       # neutral at V_F
+    assert abs(control.decay_rate(model.eigenvalues(V=V, **extra))) < 0.02  # neutral at V_F
     k0 = control.flc_slope()
     sc1, sc2, sc3 = DEFAULT
     K = control.velocity_feedback_gain(k0 * sc3 * sc1, k0 * sc3 * sc2)
@@ -344,7 +362,7 @@ def test_closed_loop_with_the_native_plant_decays(native_fmu, flc_path):
     plant_path = native_fmu("WingFlap")
     t, a, y, u = closed_loop(plant_path, flc_path, {"V": V, "alpha_0": 0.05, **extra}, 4000)
     assert np.max(np.abs(u - reference(DEFAULT, y[:, 0], y[:, 1]))) <= 1e-12 * sc3
-    assert np.max(np.abs(u)) <= sc3 and np.max(np.abs(u)) > 0.5 * sc3     # strongly non-linear
+    assert np.max(np.abs(u)) <= sc3 and np.max(np.abs(u)) > 0.5 * sc3  # strongly non-linear
     measured = decay_rate_of_peaks(t, a, 1.0)
     assert 0.5 * linear < measured < 1.1 * linear
     assert np.max(np.abs(a[-300:])) < 0.4 * 0.05

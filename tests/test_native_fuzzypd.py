@@ -11,6 +11,7 @@ against its Python law and an independent closed loop.
   (wingflap.physics.model's exact discretisation + the Python law): same sample-and-hold
   loop, independent code for plant and law.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -29,8 +30,12 @@ class Fmu:
     def __init__(self, path, name: str, params: dict | None = None):
         self.md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(path)),
-                               modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.slave = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=extract(str(path)),
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         self.slave.instantiate()
         self.slave.setupExperiment(startTime=0.0)
         self.slave.enterInitializationMode()
@@ -66,8 +71,12 @@ def reference(sc, y, y_dot) -> np.ndarray:
     """control.fuzzy_pd_command in chunks (n x 5 x 601 arrays)."""
     shape = np.shape(y)
     y, yd = np.ravel(y), np.ravel(y_dot)
-    return np.concatenate([np.atleast_1d(control.fuzzy_pd_command(y[i:i + 1000], yd[i:i + 1000], *sc))
-                           for i in range(0, y.size, 1000)]).reshape(shape)
+    return np.concatenate(
+        [
+            np.atleast_1d(control.fuzzy_pd_command(y[i : i + 1000], yd[i : i + 1000], *sc))
+            for i in range(0, y.size, 1000)
+        ]
+    ).reshape(shape)
 
 
 def breakpoints() -> np.ndarray:
@@ -87,8 +96,9 @@ def test_equals_the_python_law(fpd_path, sc):
     [-1, 1] and spread over ten decades (measured < 1e-15 sc3); sc3 = 0 gives 0."""
     rng = np.random.default_rng(5)
     n = 1500
-    e = np.concatenate([rng.uniform(-1.3, 1.3, (n, 2)),
-                        rng.choice([-1, 1], (n, 2)) * 10.0 ** rng.uniform(-8, 2, (n, 2))])
+    e = np.concatenate(
+        [rng.uniform(-1.3, 1.3, (n, 2)), rng.choice([-1, 1], (n, 2)) * 10.0 ** rng.uniform(-8, 2, (n, 2))]
+    )
     y, yd = e[:, 0] / sc[0], e[:, 1] / sc[1]
     f = Fmu(fpd_path, "random", dict(zip(("sc1", "sc2", "sc3"), sc)))
     u = f.outputs("y", "y_dot", y, yd)
@@ -121,6 +131,7 @@ def test_declared_interface(fpd_path):
     do its dimensionless x[4] = h/b and x[1] = h_dot/b (1/s) (rad is dimensionless:
     wingflap.units.compatible), but not h in m; u depends on both inputs."""
     from wingflap import units
+
     md = read_model_description(str(fpd_path))
     v = {x.name: x for x in md.modelVariables}
     assert (v["y"].causality, v["y"].unit) == ("input", "rad")

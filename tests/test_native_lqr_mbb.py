@@ -9,9 +9,8 @@ Lyapunov equation scipy solves by Bartels-Stewart, wingflap.physics.control's la
 the exact sampled-data loop of wingflap.physics.model.discretize.  Gains are compared in
 the norm max_i |K_fmu,i - K_ref,i| / max_i |K_ref,i|.
 """
-from __future__ import annotations
 
-import math
+from __future__ import annotations
 
 import numpy as np
 import pytest
@@ -35,8 +34,14 @@ PLANTS = {
     "heavy flap": {"S_beta": 3 * TABLE1["S_beta"], "I_beta": 2 * TABLE1["I_beta"]},
     "rho = 0.7": {"rho": 0.7},
 }
-WEIGHTS = [{}, {"r_u": 1e-8}, {"r_u": 1e-3}, {"q_vel": 1e-3}, {"q_vel": 1e-2, "q_lag": 1.0},
-           {"q_disp": 0.0, "q_vel": 1e-3}]
+WEIGHTS = [
+    {},
+    {"r_u": 1e-8},
+    {"r_u": 1e-3},
+    {"q_vel": 1e-3},
+    {"q_vel": 1e-2, "q_lag": 1.0},
+    {"q_disp": 0.0, "q_vel": 1e-3},
+]
 SPEED_RATIOS = (0.5, 0.7, 0.9, 1.05, 1.3)
 
 
@@ -44,7 +49,7 @@ class Native:
     """One instance of a native FMU through fmpy's ctypes calls; every logged
     message (errors are always logged by the FMI layer) lands in .log."""
 
-    _alive: list = []          # the logger callbacks must outlive the instances
+    _alive: list = []  # the logger callbacks must outlive the instances
 
     def __init__(self, path, name: str, events: bool = False):
         self.rs = RawSlave(str(path), name)
@@ -117,6 +122,7 @@ def design_values(extra: dict, V: float, weights: dict) -> tuple[dict, dict]:
 
 # ------------------------------------------------------------- the designs
 
+
 def test_riccati_gain_equals_scipy_over_speeds_weights_and_plants(lqr, speeds):
     """K[1..10] (designed in the FMU, read with fmi2GetReal) against
     control.lqr_design(...).K10 (scipy's CARE): <= 1e-9 over Table 1 x 5 speeds
@@ -156,7 +162,8 @@ def test_lyapunov_gain_equals_scipy_where_the_open_loop_is_stable(mbb, speeds):
     f.set({"design": 1})
     worst_raw = worst_polished = 0.0
     cases = [("Table 1", {}, (0.5, 0.6, 0.7))] + [
-        (name, {**extra, "zeta_beta": 0.02}, (0.5, 0.7, 0.9)) for name, extra in PLANTS.items()]
+        (name, {**extra, "zeta_beta": 0.02}, (0.5, 0.7, 0.9)) for name, extra in PLANTS.items()
+    ]
     for name, extra, ratios in cases:
         for ratio in ratios:
             for weights in WEIGHTS[:5]:
@@ -186,6 +193,7 @@ def test_mbb_riccati_design_is_the_lqr_gain(lqr, mbb, speeds):
 
 
 # ------------------------------------------------------------------ the laws
+
 
 def random_states(n: int, seed: int) -> list:
     rng = np.random.default_rng(seed)
@@ -246,6 +254,7 @@ def test_mbb_outputs_are_the_switching_signal_and_the_law(mbb, speeds, mode, del
 
 # ------------------------------------------------------------------ redesign
 
+
 def test_a_speed_change_between_steps_redesigns(lqr, mbb, speeds):
     """V is tunable: set between steps it redesigns (K and u change, K equals
     the new scipy design); setting the old V back restores the old K exactly;
@@ -290,12 +299,13 @@ def test_a_weight_change_between_steps_redesigns(lqr, mbb, speeds):
         K2 = f.get(GAINS)
         assert rel(K2, K1) > 1e-2
         assert rel(K2, control.lqr_design(V=V, r_u=1e-4, q_vel=1e-3).K10) <= 1e-9
-        assert status_of(lambda: f.s.setReal([f.vr["r_u"]], [0.0])) == fmi2Error   # must be > 0
-        assert np.array_equal(f.get(GAINS), K2)                                     # refused: untouched
+        assert status_of(lambda: f.s.setReal([f.vr["r_u"]], [0.0])) == fmi2Error  # must be > 0
+        assert np.array_equal(f.get(GAINS), K2)  # refused: untouched
         f.close()
 
 
 # ------------------------------------------------------------------ failures
+
 
 def failing_exit(path, name: str, values: dict) -> list:
     """Set values in initialisation mode; fmi2ExitInitializationMode must
@@ -308,33 +318,44 @@ def failing_exit(path, name: str, values: dict) -> list:
     return errors
 
 
-@pytest.mark.parametrize("values, expected", [
-    ({"q_disp": 0.0},
-     "LQR design failed: LQR weights are all zero: nothing to regulate (set q_disp or q_vel > 0) "
-     "(parameters set: q_disp=0.0)"),
-    # At rest the two Wagner lag states have a mode at 0 that neither u nor
-    # the weights reach: no stabilising solution (scipy returns a marginal one).
-    ({"V": 0.0}, "LQR design failed: the Riccati equation has no stabilising solution at V = 0.0 m/s: "
-                 "the Hamiltonian matrix is singular"),
-    ({"q_vel": 2.0, "r_u": 1e-300}, "LQR design failed: the Riccati equation has no stabilising solution at V = "),
-    ({"m": -1.0}, "parameter m = -1.0 must be > 0"),
-    ({"c": 2.0}, "parameter c = 2.0 puts the hinge at x_EA + c = 1.7 semichords"),
-    ({"S_alpha": 30.0}, "the structural mass matrix [m S_alpha S_beta; "),
-])
+@pytest.mark.parametrize(
+    "values, expected",
+    [
+        (
+            {"q_disp": 0.0},
+            "LQR design failed: LQR weights are all zero: nothing to regulate (set q_disp or q_vel > 0) "
+            "(parameters set: q_disp=0.0)",
+        ),
+        # At rest the two Wagner lag states have a mode at 0 that neither u nor
+        # the weights reach: no stabilising solution (scipy returns a marginal one).
+        (
+            {"V": 0.0},
+            "LQR design failed: the Riccati equation has no stabilising solution at V = 0.0 m/s: "
+            "the Hamiltonian matrix is singular",
+        ),
+        ({"q_vel": 2.0, "r_u": 1e-300}, "LQR design failed: the Riccati equation has no stabilising solution at V = "),
+        ({"m": -1.0}, "parameter m = -1.0 must be > 0"),
+        ({"c": 2.0}, "parameter c = 2.0 puts the hinge at x_EA + c = 1.7 semichords"),
+        ({"S_alpha": 30.0}, "the structural mass matrix [m S_alpha S_beta; "),
+    ],
+)
 def test_lqr_design_failures_are_fmi2error_naming_the_parameters(lqr, values, expected):
     errors = failing_exit(lqr, "lqr_fail", values)
     assert any(expected in m for m in errors), errors
     if "design failed" in expected:
-        assert any("(parameters set: " + ", ".join(f"{k}={v!r}" for k, v in values.items()) + ")" in m
-                   for m in errors), errors
+        assert any(
+            "(parameters set: " + ", ".join(f"{k}={v!r}" for k, v in values.items()) + ")" in m for m in errors
+        ), errors
 
 
 def test_mbb_lyapunov_design_refuses_an_unstable_open_loop(mbb, speeds):
     V = 1.05 * speeds["Table 1"]
     errors = failing_exit(mbb, "mbb_fail", {"V": V, "design": 1})
-    assert any(f"MBB design failed: the open-loop plant is not stable at V = {V!r} m/s: the Lyapunov "
-               f"design needs a stable A (use the Riccati design) (parameters set: V={V!r}, design=1)"
-               in m for m in errors), errors
+    assert any(
+        f"MBB design failed: the open-loop plant is not stable at V = {V!r} m/s: the Lyapunov "
+        f"design needs a stable A (use the Riccati design) (parameters set: V={V!r}, design=1)" in m
+        for m in errors
+    ), errors
     # the Python reference refuses it too
     with pytest.raises(ValueError, match="not stable"):
         control.lyapunov_design(V=V)
@@ -364,13 +385,17 @@ def test_a_failing_redesign_between_steps_is_refused_and_named(lqr):
     f.s.exitInitializationMode()
     f.s.doStep(0.0, H)
     assert status_of(lambda: f.s.setReal([f.vr["V"]], [0.0])) == fmi2Error
-    assert any(st == fmi2Error and "fmi2SetReal: LQR design failed: the Riccati equation has no "
-               "stabilising solution at V = 0.0 m/s" in m and "(parameters set: V=0.0)" in m
-               for st, m in f.log), f.log
+    assert any(
+        st == fmi2Error
+        and "fmi2SetReal: LQR design failed: the Riccati equation has no stabilising solution at V = 0.0 m/s" in m
+        and "(parameters set: V=0.0)" in m
+        for st, m in f.log
+    ), f.log
     f.close()
 
 
 # --------------------------------------------------------------- closed loop
+
 
 def envelope_rate(t, y, t_from) -> float:
     """Decay rate (1/s): minus the slope of a least-squares line through the
@@ -417,12 +442,12 @@ def test_native_lqr_stabilises_the_native_plant_at_the_sampled_loop_rate(lqr, pl
     V = 1.05 * speeds["Table 1"]
     t, a, u, K10 = cosim(plant_fmu, lqr, V, {}, 3000)
     plant = model.state_space(V=V)
-    assert -control.decay_rate(np.linalg.eigvals(plant.A[:8, :8])) > 2.0      # open loop: flutter
+    assert -control.decay_rate(np.linalg.eigvals(plant.A[:8, :8])) > 2.0  # open loop: flutter
     K8 = K10 @ model.paper_state_matrix(plant.params)[:, :8]
     Phi, G0, _ = model.discretize(plant.A[:8, :8], plant.B[:8, :1], H)
     rate = -np.max(np.log(np.abs(np.linalg.eigvals(Phi - G0 @ K8[None, :])))) / H
     assert rate > 2.0
-    assert envelope_rate(t, a, 1.0) == pytest.approx(rate, rel=1e-3)      # measured: 3.0823 vs 3.0824 1/s
+    assert envelope_rate(t, a, 1.0) == pytest.approx(rate, rel=1e-3)  # measured: 3.0823 vs 3.0824 1/s
     assert abs(a[-1]) < 1e-3 * abs(a[0])
 
 
@@ -443,7 +468,7 @@ def test_native_mbb_loop_follows_the_sampled_data_model(mbb, plant_fmu, speeds):
         u_ref[k] = control.mbb_law(control.dot(K, list(Pmap @ x)), 20.0, 20.0, 0)
         x = Phi @ x + G0[:, 0] * u_ref[k]
     a_ref[-1] = x[1]
-    assert np.max(np.abs(u)) == pytest.approx(20.0)          # it saturated
+    assert np.max(np.abs(u)) == pytest.approx(20.0)  # it saturated
     assert np.max(np.abs(a - a_ref)) <= 1e-10 * np.max(np.abs(a_ref))
     assert np.max(np.abs(u - u_ref)) <= 1e-10 * 20.0
     assert np.max(np.abs(a[-300:])) < 0.02 * 0.01
@@ -452,4 +477,5 @@ def test_native_mbb_loop_follows_the_sampled_data_model(mbb, plant_fmu, speeds):
 @pytest.mark.parametrize("name", ["LQR", "MBB"])
 def test_fmpy_validates_the_native_fmus(native_fmu, name):
     from fmpy.validation import validate_fmu
+
     assert validate_fmu(str(native_fmu(name))) == []

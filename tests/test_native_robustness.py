@@ -41,6 +41,7 @@ crash fails the tests instead of killing pytest).  The plant's own, more
 detailed cases (its cross-parameter checks, messages, stepping) are in
 tests/test_plant_robustness.py and tests/test_fuzz.py.
 """
+
 from __future__ import annotations
 
 import json
@@ -73,6 +74,7 @@ def built(native_fmu, model: str) -> Path:
 
 # -------------------------------------------------- values from the rules
 
+
 def refused_values(v) -> list:
     """[(label, value)] that parameter v's declared check refuses."""
     r = v.rule
@@ -89,11 +91,21 @@ def refused_values(v) -> list:
     elif r.rule == "interval":
         width = max(1.0, r.hi - r.lo) if math.isfinite(r.hi - r.lo) else 1.0
         if math.isfinite(r.lo):
-            out += [("lower bound" if r.lo_open else "below the closed lower bound",
-                     r.lo if r.lo_open else math.nextafter(r.lo, -INF)), ("far below", r.lo - width)]
+            out += [
+                (
+                    "lower bound" if r.lo_open else "below the closed lower bound",
+                    r.lo if r.lo_open else math.nextafter(r.lo, -INF),
+                ),
+                ("far below", r.lo - width),
+            ]
         if math.isfinite(r.hi):
-            out += [("upper bound" if r.hi_open else "above the closed upper bound",
-                     r.hi if r.hi_open else math.nextafter(r.hi, INF)), ("far above", r.hi + width)]
+            out += [
+                (
+                    "upper bound" if r.hi_open else "above the closed upper bound",
+                    r.hi if r.hi_open else math.nextafter(r.hi, INF),
+                ),
+                ("far above", r.hi + width),
+            ]
     for label, x in out:  # the rule itself agrees (guards this table)
         assert not (isinstance(x, float) and math.isfinite(x) and r.holds(x)), (v.name, label, x)
     return out
@@ -121,6 +133,7 @@ HUGE_INPUTS = (1e300, -1e300, 1e154)
 
 # --------------------------------------------------------------- the child
 
+
 def child(fmu_path: str, model: str, mode: str) -> None:
     """Run every case of one mode ("values" or "state") on one FMU; one JSON document."""
     from ctypes import byref, c_double, c_int, c_size_t, c_uint, c_void_p, create_string_buffer
@@ -130,8 +143,11 @@ def child(fmu_path: str, model: str, mode: str) -> None:
     rs = RawSlave(fmu_path, "robust", logger_proxy=True)
     md, fmu, log = rs.md, rs.fmu, rs.log
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    readable = [v.valueReference for v in md.modelVariables
-                if v.type == "Real" and v.causality in ("output", "calculatedParameter")]
+    readable = [
+        v.valueReference
+        for v in md.modelVariables
+        if v.type == "Real" and v.causality in ("output", "calculatedParameter")
+    ]
     d = decl.declaration(model)
     can_interpolate = bool(md.coSimulation.canInterpolateInputs)
 
@@ -159,7 +175,7 @@ def child(fmu_path: str, model: str, mode: str) -> None:
     def outputs(c):
         buf = (c_double * max(1, len(readable)))()
         s = st(lambda: fmu.fmi2GetReal(c, (c_uint * len(readable))(*readable), len(readable), buf))
-        return s, list(buf[:len(readable)])
+        return s, list(buf[: len(readable)])
 
     def errors() -> list:
         return [m for s, m in log if s >= fmi2Error]
@@ -192,8 +208,9 @@ def child(fmu_path: str, model: str, mode: str) -> None:
                     setup(c)
                     enter(c)
                     at_exit = exit_(c)
-                row = dict(at_set=at_set, at_exit=at_exit, messages=errors(), statuses=statuses(),
-                           recovered=recovered(c))
+                row = dict(
+                    at_set=at_set, at_exit=at_exit, messages=errors(), statuses=statuses(), recovered=recovered(c)
+                )
                 fmu.fmi2FreeInstance(c)
                 if v.variability == "tunable":
                     c = rs.instantiate()
@@ -216,20 +233,28 @@ def child(fmu_path: str, model: str, mode: str) -> None:
                     del log[:]
                     s = set_value(c, v.name, x) if ok else "could not start"
                     results[f"input {v.name} {label} {when}"] = dict(
-                        status=s, messages=errors(), statuses=statuses(), recovered=recovered(c))
+                        status=s, messages=errors(), statuses=statuses(), recovered=recovered(c)
+                    )
                     fmu.fmi2FreeInstance(c)
                 if can_interpolate:
                     c = rs.instantiate()
                     del log[:]
-                    s = st(lambda: fmu.fmi2SetRealInputDerivatives(
-                        c, (c_uint * 1)(vr[v.name]), 1, (c_int * 1)(1), (c_double * 1)(x)))
+                    s = st(
+                        lambda: fmu.fmi2SetRealInputDerivatives(
+                            c, (c_uint * 1)(vr[v.name]), 1, (c_int * 1)(1), (c_double * 1)(x)
+                        )
+                    )
                     results[f"input derivative {v.name} {label}"] = dict(
-                        status=s, messages=errors(), statuses=statuses(), recovered=recovered(c))
+                        status=s, messages=errors(), statuses=statuses(), recovered=recovered(c)
+                    )
                     fmu.fmi2FreeInstance(c)
         # huge inputs and huge accepted parameters: finite outputs or a refusal
         cases = [(f"input {v.name}={x!r}", "input", v.name, x) for v in real_inputs(model) for x in HUGE_INPUTS]
-        cases += [(f"parameter {v.name}=1e300", "parameter", v.name, huge_accepted(v))
-                  for v in d.by_causality("parameter") if huge_accepted(v) is not None]
+        cases += [
+            (f"parameter {v.name}=1e300", "parameter", v.name, huge_accepted(v))
+            for v in d.by_causality("parameter")
+            if huge_accepted(v) is not None
+        ]
         for key, kind, name, x in cases:
             c = rs.instantiate()
             del log[:]
@@ -245,11 +270,13 @@ def child(fmu_path: str, model: str, mode: str) -> None:
             if not s:
                 s, y = outputs(c)
                 finite = all(math.isfinite(t) for t in y)
-            results[f"huge {key}"] = dict(status=s, finite=finite, messages=errors(), statuses=statuses(),
-                                          recovered=recovered(c))
+            results[f"huge {key}"] = dict(
+                status=s, finite=finite, messages=errors(), statuses=statuses(), recovered=recovered(c)
+            )
             fmu.fmi2FreeInstance(c)
 
     elif mode == "state":
+
         def stepped(n=5):
             c = rs.instantiate()
             assert started(c) == fmi2OK, errors()
@@ -303,7 +330,7 @@ def child(fmu_path: str, model: str, mode: str) -> None:
             del log[:]
             status, s = deserialize(c, data)
             row = dict(status=status, handle=bool(s.value), messages=errors(), statuses=statuses())
-            if status == fmi2OK and s.value:   # accepted: it must run or be refused, finitely
+            if status == fmi2OK and s.value:  # accepted: it must run or be refused, finitely
                 row["set"] = st(lambda: fmu.fmi2SetFMUstate(c, s))
                 t = c_double()
                 if row["set"] == fmi2OK and st(lambda: fmu.fmi2GetRealStatus(c, 2, byref(t))) == fmi2OK:
@@ -321,8 +348,14 @@ def child(fmu_path: str, model: str, mode: str) -> None:
 
 
 def run_child(fmu: Path, model: str, mode: str, stdin: str = "") -> dict:
-    p = subprocess.run([sys.executable, __file__, str(fmu), model, mode], input=stdin, capture_output=True,
-                       text=True, timeout=300, cwd=Path(__file__).parent)
+    p = subprocess.run(
+        [sys.executable, __file__, str(fmu), model, mode],
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=Path(__file__).parent,
+    )
     assert p.returncode == 0, f"{model}: the {mode} child died (exit {p.returncode}):\n{p.stderr[-3000:]}"
     return json.loads(p.stdout.strip().splitlines()[-1])
 
@@ -335,10 +368,12 @@ def values_results(native_fmu):
         if model not in cache:
             cache[model] = run_child(built(native_fmu, model), model, "values")
         return cache[model]
+
     return get
 
 
 # --------------------------------------------------------- parameters
+
 
 def no_fatal(row) -> None:
     assert fmi2Fatal not in row.get("statuses", []), f"fmi2Fatal logged: {row}"
@@ -364,20 +399,25 @@ def test_refused_parameter_values_give_error_naming_it(values_results, model, na
         else:
             refused = row["at_set"] == fmi2OK and row["at_exit"] == fmi2Error
         if not (refused and named):
-            problems.append(f"{name} = {x!r} ({label}): set -> {row['at_set']}, "
-                            f"fmi2ExitInitializationMode -> {row['at_exit']}, messages {row['messages']}")
+            problems.append(
+                f"{name} = {x!r} ({label}): set -> {row['at_set']}, "
+                f"fmi2ExitInitializationMode -> {row['at_exit']}, messages {row['messages']}"
+            )
         if not row["recovered"]:
             problems.append(f"{name} = {x!r}: fmi2Reset and a plain run did not work afterwards")
         if "between_steps" in row:
             if row["between_steps"] != fmi2Error or not any(name in m for m in row["between_steps_messages"]):
-                problems.append(f"tunable {name} = {x!r} between steps: {row['between_steps']}, "
-                                f"messages {row['between_steps_messages']}")
+                problems.append(
+                    f"tunable {name} = {x!r} between steps: {row['between_steps']}, "
+                    f"messages {row['between_steps_messages']}"
+                )
             if not row["between_steps_recovered"]:
                 problems.append(f"tunable {name} = {x!r} between steps: no recovery by fmi2Reset")
     assert not problems, f"{model}:\n" + "\n".join(problems)
 
 
 # ---------------------------------------------------------------- inputs
+
 
 @pytest.mark.parametrize("model,name", INPUT_CASES)
 def test_non_finite_inputs_are_refused_naming_them(values_results, model, name):
@@ -419,8 +459,8 @@ def test_outputs_are_never_non_finite(values_results, model):
 
 # ------------------------------------------------------------- FMU state
 
-HEADER = 40        # magic 8, version/n_values/nx/nu 4 x 4, total size 8, checksum 8
-PAYLOAD_DOUBLES = 12 + 24   # after the three int32 and start/stop/time: values start here
+HEADER = 40  # magic 8, version/n_values/nx/nu 4 x 4, total size 8, checksum 8
+PAYLOAD_DOUBLES = 12 + 24  # after the three int32 and start/stop/time: values start here
 
 
 def fnv1a(h: int, data: bytes) -> int:
@@ -434,8 +474,16 @@ def layout(blob: bytes) -> dict:
     """Offsets in a serialized state (wf_core.c's layout)."""
     nvals, nx, nu = struct.unpack_from("<III", blob, 12)
     values = HEADER + PAYLOAD_DOUBLES
-    return dict(nvals=nvals, nx=nx, nu=nu, state=HEADER, time=HEADER + 12 + 16, values=values,
-                wd=values + 8 * nvals, x=values + 8 * (nvals + nu))
+    return dict(
+        nvals=nvals,
+        nx=nx,
+        nu=nu,
+        state=HEADER,
+        time=HEADER + 12 + 16,
+        values=values,
+        wd=values + 8 * nvals,
+        x=values + 8 * (nvals + nu),
+    )
 
 
 def resealed(blob: bytes, guid: str) -> bytes:
@@ -452,42 +500,54 @@ def flip(data: bytes, at: int) -> bytes:
 
 
 def put_double(blob: bytes, at: int, x: float) -> bytes:
-    return blob[:at] + struct.pack("<d", x) + blob[at + 8:]
+    return blob[:at] + struct.pack("<d", x) + blob[at + 8 :]
 
 
 def damaged_blobs(blob: bytes) -> dict:
     """{key: bytes} of states that must be refused for their bytes alone."""
-    return {"truncated by one byte": blob[:-1], "cut to 10 bytes": blob[:10], "one byte longer": blob + b"\0",
-            "empty": b"", "bad magic": flip(blob, 0), "other version": flip(blob, 8),
-            "other counts": flip(blob, 12), "other size field": flip(blob, 24), "checksum flipped": flip(blob, 32),
-            "machine state flipped": flip(blob, HEADER),
-            "payload middle flipped": flip(blob, (HEADER + len(blob)) // 2),
-            "last byte flipped": flip(blob, len(blob) - 3)}
+    return {
+        "truncated by one byte": blob[:-1],
+        "cut to 10 bytes": blob[:10],
+        "one byte longer": blob + b"\0",
+        "empty": b"",
+        "bad magic": flip(blob, 0),
+        "other version": flip(blob, 8),
+        "other counts": flip(blob, 12),
+        "other size field": flip(blob, 24),
+        "checksum flipped": flip(blob, 32),
+        "machine state flipped": flip(blob, HEADER),
+        "payload middle flipped": flip(blob, (HEADER + len(blob)) // 2),
+        "last byte flipped": flip(blob, len(blob) - 3),
+    }
 
 
 def crafted_blobs(blob: bytes, guid: str, model: str) -> tuple[dict, dict]:
     """({key: bytes} refused despite a valid checksum, {key: bytes} with
     extreme finite states that must run finitely or be refused)."""
     lay = layout(blob)
-    refused = {"machine state 99 (valid checksum)": resealed(blob[:HEADER] + struct.pack("<i", 99) + blob[HEADER + 4:],
-                                                             guid),
-               "time nan (valid checksum)": resealed(put_double(blob, lay["time"], math.nan), guid)}
+    refused = {
+        "machine state 99 (valid checksum)": resealed(blob[:HEADER] + struct.pack("<i", 99) + blob[HEADER + 4 :], guid),
+        "time nan (valid checksum)": resealed(put_double(blob, lay["time"], math.nan), guid),
+    }
     d = decl.declaration(model)
     for v in d.by_causality("parameter")[:1] + real_inputs(model)[:1]:
         refused[f"{v.name} inf (valid checksum)"] = resealed(
-            put_double(blob, lay["values"] + 8 * v.value_reference, INF), guid)
+            put_double(blob, lay["values"] + 8 * v.value_reference, INF), guid
+        )
     for v in d.by_causality("parameter"):
         bad = [x for _, x in refused_values(v) if isinstance(x, float) and math.isfinite(x)]
-        if bad:    # the state is in step mode: its parameters are checked again
+        if bad:  # the state is in step mode: its parameters are checked again
             refused[f"{v.name} = {bad[0]!r} (valid checksum)"] = resealed(
-                put_double(blob, lay["values"] + 8 * v.value_reference, bad[0]), guid)
+                put_double(blob, lay["values"] + 8 * v.value_reference, bad[0]), guid
+            )
             break
     extreme = {}
     for i in range(lay["nx"]):
         # nx = 1 may be the padding of a model without state (MODEL_NX = 0, allocated 1),
         # which nothing reads: a NaN there may be accepted, then it must run finitely
         (extreme if lay["nx"] == 1 else refused)[f"x[{i}] nan (valid checksum)"] = resealed(
-            put_double(blob, lay["x"] + 8 * i, math.nan), guid)
+            put_double(blob, lay["x"] + 8 * i, math.nan), guid
+        )
         for x in (1e300, -1e300, 0.5, -1.0, 7.0):
             extreme[f"x[{i}] = {x!r} (valid checksum)"] = resealed(put_double(blob, lay["x"] + 8 * i, x), guid)
     return refused, extreme
@@ -509,7 +569,7 @@ def state_results(native_fmu):
         refused, extreme = crafted_blobs(blob, guid, model)
         foreign = {}
         others = [m for m in MODELS if m != model]
-        if others:   # another model's valid state (its layout may even match)
+        if others:  # another model's valid state (its layout may even match)
             other = run_child(built(native_fmu, others[0]), others[0], "state")
             foreign[f"{others[0]}'s state"] = bytes.fromhex(other["blob"])
         cases = {**damaged, **refused, **extreme, **foreign}
@@ -517,6 +577,7 @@ def state_results(native_fmu):
         rows = {k: res[k] for k in cases}
         cache[model] = (res, list(damaged), list(refused), list(extreme), list(foreign), rows)
         return cache[model]
+
     return get
 
 
@@ -539,8 +600,11 @@ def test_bad_serialized_state_is_refused(state_results, model, kind):
     for key in keys:
         row = rows[key]
         no_fatal(row)
-        if row["status"] != fmi2Error or row["handle"] or not any("fmi2DeSerializeFMUstate" in m
-                                                                   for m in row["messages"]):
+        if (
+            row["status"] != fmi2Error
+            or row["handle"]
+            or not any("fmi2DeSerializeFMUstate" in m for m in row["messages"])
+        ):
             problems.append(f"{key}: status {row['status']}, handle {row['handle']}, messages {row['messages']}")
         if not row["recovered"]:
             problems.append(f"{key}: no recovery by fmi2Reset")
@@ -560,8 +624,12 @@ def test_extreme_finite_state_runs_finitely_or_is_refused(state_results, model):
             if row["status"] != fmi2Error or not row["messages"]:
                 problems.append(f"{key}: {row}")
             continue
-        ok = (row.get("set") == fmi2OK and row.get("step") == fmi2OK and row.get("outputs_status") == fmi2OK
-              and row.get("finite") is True)
+        ok = (
+            row.get("set") == fmi2OK
+            and row.get("step") == fmi2OK
+            and row.get("outputs_status") == fmi2OK
+            and row.get("finite") is True
+        )
         refused = any(row.get(k) == fmi2Error for k in ("set", "step", "outputs_status")) and row["messages"]
         if not (ok or refused):
             problems.append(f"{key}: {row}")
@@ -586,13 +654,33 @@ def test_valgrind_fmucheck_clean(native_fmu, model, tmp_path):
         pytest.skip(str(e))
     fmu = built(native_fmu, model)
     ins = real_inputs(model)
-    cmd = [*VALGRIND, str(tool), "-k", "cs", "-l", "3", "-e", str(tmp_path / "log"), "-o", str(tmp_path / "out.csv"),
-           "-h", "0.001", "-s", "0.2", "-n", "0", "-t", str(tmp_path)]
+    cmd = [
+        *VALGRIND,
+        str(tool),
+        "-k",
+        "cs",
+        "-l",
+        "3",
+        "-e",
+        str(tmp_path / "log"),
+        "-o",
+        str(tmp_path / "out.csv"),
+        "-h",
+        "0.001",
+        "-s",
+        "0.2",
+        "-n",
+        "0",
+        "-t",
+        str(tmp_path),
+    ]
     if ins:
         values = [v.start + 0.01 * (i + 1) * max(1.0, abs(v.start)) for i, v in enumerate(ins)]
-        (tmp_path / "in.csv").write_text(",".join(['"time"'] + [f'"{v.name}"' for v in ins]) + "\n"
-                                         + "".join(",".join([t] + [repr(x) for x in values]) + "\n"
-                                                   for t in ("0", "0.2")))
+        (tmp_path / "in.csv").write_text(
+            ",".join(['"time"'] + [f'"{v.name}"' for v in ins])
+            + "\n"
+            + "".join(",".join([t] + [repr(x) for x in values]) + "\n" for t in ("0", "0.2"))
+        )
         cmd += ["-i", str(tmp_path / "in.csv")]
     p = subprocess.run([*cmd, str(fmu)], capture_output=True, text=True, timeout=300, env=check.portable_env())
     log = (tmp_path / "log").read_text() if (tmp_path / "log").is_file() else ""
@@ -614,26 +702,61 @@ def test_valgrind_fmucheck_catches_a_memory_error(native_fmu, tmp_path):
     import zipfile
 
     from wingflap.fmi import host
+
     folder = host.unzip(built(native_fmu, "WingFlap"), tmp_path / "fmu")
     src = folder / "sources"
     (src / "zz_defect.c").write_text(
         "#include <stdlib.h>\n"
         "__attribute__((constructor)) static void defect(void)\n"
-        "{ volatile char *p = malloc(16); p[16] = 1; free((void *)p); }\n")
+        "{ volatile char *p = malloc(16); p[16] = 1; free((void *)p); }\n"
+    )
     so = folder / "binaries" / build_native.PLATFORM / "WingFlap.so"
-    flags = [f for f in build_native.CFLAGS if f != "-Werror"]   # cc rightly warns about the defect
-    cc = subprocess.run(["cc", *flags, f"-I{src}", f"-I{build_native.fmi_headers_dir()}",
-                         *sorted(str(p) for p in src.glob("*.c")), "-o", str(so), *build_native.LDLIBS],
-                        capture_output=True, text=True)
+    flags = [f for f in build_native.CFLAGS if f != "-Werror"]  # cc rightly warns about the defect
+    cc = subprocess.run(
+        [
+            "cc",
+            *flags,
+            f"-I{src}",
+            f"-I{build_native.fmi_headers_dir()}",
+            *sorted(str(p) for p in src.glob("*.c")),
+            "-o",
+            str(so),
+            *build_native.LDLIBS,
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert cc.returncode == 0, cc.stderr
     bad = tmp_path / "WingFlap.fmu"
     with zipfile.ZipFile(bad, "w") as z:
         for p in sorted(folder.rglob("*")):
             if p.is_file():
                 z.write(p, p.relative_to(folder).as_posix())
-    p = subprocess.run([*VALGRIND, str(tool), "-k", "cs", "-l", "3", "-e", str(tmp_path / "log"),
-                        "-o", str(tmp_path / "out.csv"), "-h", "0.001", "-s", "0.01", "-t", str(tmp_path), str(bad)],
-                       capture_output=True, text=True, timeout=300, env=check.portable_env())
+    p = subprocess.run(
+        [
+            *VALGRIND,
+            str(tool),
+            "-k",
+            "cs",
+            "-l",
+            "3",
+            "-e",
+            str(tmp_path / "log"),
+            "-o",
+            str(tmp_path / "out.csv"),
+            "-h",
+            "0.001",
+            "-s",
+            "0.01",
+            "-t",
+            str(tmp_path),
+            str(bad),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=check.portable_env(),
+    )
     assert p.returncode == 99 and "Invalid write of size 1" in p.stderr, (p.returncode, p.stderr[-3000:])
 
 

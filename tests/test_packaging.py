@@ -7,6 +7,7 @@ packages: every dependency comes from the registry, as for a user), then driven
 from temporary folders with the venv's ``wingflap`` script. Slow (a few minutes:
 the dependencies are downloaded once per session) but run: CI runs it.
 """
+
 from __future__ import annotations
 
 import json
@@ -46,8 +47,12 @@ def installed(tmp_path_factory):
     env_dir = root / "venv"
     venv.create(env_dir, system_site_packages=False, with_pip=True)
     py = env_dir / "bin" / "python"
-    p = subprocess.run([str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", str(src)],
-                       capture_output=True, text=True, timeout=900)
+    p = subprocess.run(
+        [str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", str(src)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     if p.returncode and ("NewConnectionError" in p.stderr or "No matching distribution" in p.stderr):
         pytest.skip(f"the package registry is unreachable: {p.stderr.strip().splitlines()[-1]}")
     assert p.returncode == 0, p.stderr[-3000:]
@@ -79,15 +84,25 @@ def test_the_installed_package_is_the_copy_not_the_checkout(installed):
 
 def test_the_core_install_brings_no_extra_and_every_subpackage(installed):
     py, wingflap, root = installed
-    code = ("import importlib.util as u, sys; names = sys.argv[1:]; "
-            "print(' '.join(n for n in names if u.find_spec(n) is not None))")
+    code = (
+        "import importlib.util as u, sys; names = sys.argv[1:]; "
+        "print(' '.join(n for n in names if u.find_spec(n) is not None))"
+    )
     p = run(py, "-c", code, *NOT_IN_THE_CORE, cwd=root)
     assert p.returncode == 0 and p.stdout.split() == [], f"the core install pulled in {p.stdout.split()}"
     # every subpackage of the checkout is in the installed package (pyproject.toml lists them)
-    subpackages = sorted("wingflap." + ".".join(f.parent.relative_to(REPO / "wingflap").parts)
-                         for f in (REPO / "wingflap").rglob("__init__.py") if f.parent != REPO / "wingflap")
-    p = run(py, "-c", "import importlib, sys; [importlib.import_module(m) for m in sys.argv[1:]]",
-            *[m for m in subpackages if m != "wingflap.report"], cwd=root)    # report needs its extra
+    subpackages = sorted(
+        "wingflap." + ".".join(f.parent.relative_to(REPO / "wingflap").parts)
+        for f in (REPO / "wingflap").rglob("__init__.py")
+        if f.parent != REPO / "wingflap"
+    )
+    p = run(
+        py,
+        "-c",
+        "import importlib, sys; [importlib.import_module(m) for m in sys.argv[1:]]",
+        *[m for m in subpackages if m != "wingflap.report"],
+        cwd=root,
+    )  # report needs its extra
     assert p.returncode == 0, p.stderr[-2000:]
     declared = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"]
     p = run(wingflap, "--version", cwd=root)
@@ -135,8 +150,12 @@ def test_a_plain_install_checks_an_fmu(installed, built):
     p = run(wingflap, "check", built / "dist" / "VelocityFeedback.fmu", "--json", *skips, cwd=built)
     try:
         report = json.loads(p.stdout)
-        failed = [(r.get("check"), r.get("detail", "")[:300]) for f in report["fmus"] for r in f["checks"]
-                  if r.get("status") not in ("pass", "skipped", "n/a", "not installed")]
+        failed = [
+            (r.get("check"), r.get("detail", "")[:300])
+            for f in report["fmus"]
+            for r in f["checks"]
+            if r.get("status") not in ("pass", "skipped", "n/a", "not installed")
+        ]
     except (ValueError, KeyError, TypeError):
         failed = p.stdout[-3000:]
     assert p.returncode == 0, (failed, p.stderr[-3000:])
@@ -147,8 +166,9 @@ def test_a_command_that_needs_an_extra_names_it(installed, tmp_path):
     p = run(wingflap, "report", "--out", tmp_path / "r", cwd=tmp_path)
     assert (p.returncode, p.stderr) == (2, "wingflap report needs the report extra: pip install 'wingflap[report]'\n")
     p = run(wingflap, "build", "--flavour", "pythonfmu", "--dist", tmp_path / "d", cwd=tmp_path)
-    assert p.returncode == 2 and "needs the pythonfmu extra: pip install 'wingflap[pythonfmu]'" in p.stderr, \
-        p.stderr[-2000:]
+    assert p.returncode == 2 and "needs the pythonfmu extra: pip install 'wingflap[pythonfmu]'" in p.stderr, p.stderr[
+        -2000:
+    ]
     assert "Traceback" not in p.stderr
 
 

@@ -10,6 +10,7 @@
 - the FMU validates, its C host run matches fmpy bit for bit, it rebuilds from
   its own sources (fmpy/CMake) with identical results; docs table is current.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -33,12 +34,13 @@ from wingflap.fmus import native as build_native
 from wingflap.physics import model
 
 FT = decl.us_units()["ft"]
-V_FLUTTER = 423.6 * FT          # bending-torsion flutter at Table 1 (physics notes)
+V_FLUTTER = 423.6 * FT  # bending-torsion flutter at Table 1 (physics notes)
 OUTPUTS = decl.output_names()
 INPUTS = decl.input_names()
 
 
 # ------------------------------------------------------------------ driver
+
 
 @pytest.fixture(scope="module")
 def unzipped(plant_fmu, tmp_path_factory) -> Path:
@@ -52,8 +54,12 @@ class Driver:
         self.md = read_model_description(str(unzipdir))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.types = {v.name: v.type for v in self.md.modelVariables}
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(unzipdir),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=str(unzipdir),
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         self.out_vrs = [self.vr[n] for n in OUTPUTS]
         self.in_vrs = [self.vr[n] for n in INPUTS]
 
@@ -141,6 +147,7 @@ def inputs_for(kind: str):
 
 # ------------------------------------------------------- FMU == model.simulate
 
+
 @pytest.mark.parametrize("kind", ["blast", "gust", "control"])
 @pytest.mark.parametrize("V_ft_s", [150.0, 400.0, 423.6, 460.0])
 def test_every_output_matches_model(driver, kind, V_ft_s):
@@ -169,8 +176,14 @@ def random_physical_parameters(rng) -> dict:
         for z in ("zeta_h", "zeta_alpha", "zeta_beta"):
             p[z] = rng.uniform(0, 0.03)
         p["f_b_distribution"] = int(rng.integers(0, 2))
-        for ic, scale in (("h_0", 0.01), ("alpha_0", 0.01), ("beta_0", 0.01),
-                          ("h_dot_0", 0.1), ("alpha_dot_0", 0.1), ("beta_dot_0", 0.1)):
+        for ic, scale in (
+            ("h_0", 0.01),
+            ("alpha_0", 0.01),
+            ("beta_0", 0.01),
+            ("h_dot_0", 0.1),
+            ("alpha_dot_0", 0.1),
+            ("beta_dot_0", 0.1),
+        ):
             p[ic] = rng.normal() * scale
         try:
             model.check_parameters(model.parameters(p))
@@ -195,7 +208,7 @@ def test_first_order_hold_and_variable_steps_match_model(driver):
     cache hits and misses both agree with model.simulate."""
     rng = np.random.default_rng(7)
     n = 600
-    steps = rng.choice([5e-4, 1e-3, 2e-3, 3e-3, 7e-4, 1.5e-3], size=n)   # more sizes than cache slots
+    steps = rng.choice([5e-4, 1e-3, 2e-3, 3e-3, 7e-4, 1.5e-3], size=n)  # more sizes than cache slots
     t = np.concatenate([[0.0], np.cumsum(steps)])[:-1]
     w = np.zeros((n, 3))
     wd = np.zeros((n, 3))
@@ -210,6 +223,7 @@ def test_first_order_hold_and_variable_steps_match_model(driver):
 
 
 # ----------------------------------------------------------- step independence
+
 
 def test_states_independent_of_communication_step(driver):
     """Inputs held over each 10 ms: 1 ms and 10 ms steps give the same states
@@ -235,14 +249,17 @@ CONV_STEPS = (4e-3, 2e-3, 1e-3)
 def reference_solution(plant, t_eval):
     """The continuous model under the 1-cos gust, solved by DOP853 (rtol 1e-12)
     in two pieces so the integrator never steps across the gust's end."""
+
     def rhs(t, x):
         return plant.A @ x + plant.B @ np.array([0.0, one_minus_cos(np.array(t), T_g=T_GUST)[0], 0.0])
+
     X = np.empty((len(t_eval), plant.A.shape[0]))
     x = plant.x0.copy()
     for lo, hi in ((0.0, T_GUST), (T_GUST, T_END)):
         sel = (t_eval >= lo) & (t_eval <= hi)
-        sol = scipy.integrate.solve_ivp(rhs, (lo, hi), x, method="DOP853", rtol=1e-12, atol=1e-16,
-                                        t_eval=t_eval[sel], dense_output=True)
+        sol = scipy.integrate.solve_ivp(
+            rhs, (lo, hi), x, method="DOP853", rtol=1e-12, atol=1e-16, t_eval=t_eval[sel], dense_output=True
+        )
         assert sol.success
         X[sel] = sol.y.T
         x = sol.sol(hi)
@@ -269,8 +286,7 @@ def convergence(driver):
 
 
 def observed_orders(errs):
-    return [math.log(errs[i] / errs[i + 1]) / math.log(CONV_STEPS[i] / CONV_STEPS[i + 1])
-            for i in range(len(errs) - 1)]
+    return [math.log(errs[i] / errs[i + 1]) / math.log(CONV_STEPS[i] / CONV_STEPS[i + 1]) for i in range(len(errs) - 1)]
 
 
 def test_first_order_hold_converges_with_order_two(convergence):
@@ -287,14 +303,28 @@ def test_zero_order_hold_converges_with_order_one(convergence):
 
 # --------------------------------------------------------------- the expm itself
 
+
 @pytest.fixture(scope="module")
 def linalg_lib(tmp_path_factory):
     """fmu_src/common/linalg.c (with the wf_math it calls) alone, as a shared library for
     ctypes (WF_EXPORT_INTERNALS: exported, as an FMU's binary does not)."""
     out = tmp_path_factory.mktemp("linalg") / "liblinalg.so"
     common = build_native.FMU_SRC / "common"
-    subprocess.run(["cc", "-std=c99", "-O2", "-fPIC", "-shared", "-DWF_EXPORT_INTERNALS",
-                    str(common / "linalg.c"), str(common / "wf_math.c"), "-o", str(out)], check=True)
+    subprocess.run(
+        [
+            "cc",
+            "-std=c99",
+            "-O2",
+            "-fPIC",
+            "-shared",
+            "-DWF_EXPORT_INTERNALS",
+            str(common / "linalg.c"),
+            str(common / "wf_math.c"),
+            "-o",
+            str(out),
+        ],
+        check=True,
+    )
     lib = ctypes.CDLL(str(out))
     lib.linalg_expm.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
     return lib
@@ -314,7 +344,7 @@ def test_expm_of_the_augmented_plant_matrix(linalg_lib):
     n, m = plant.B.shape
     for dt in (1e-4, 1e-3, 1e-2, 0.1):
         E = np.zeros((n + 2 * m, n + 2 * m))
-        E[:n, :n], E[:n, n:n + m], E[n:n + m, n + m:] = plant.A, plant.B, np.eye(m)
+        E[:n, :n], E[:n, n : n + m], E[n : n + m, n + m :] = plant.A, plant.B, np.eye(m)
         F = c_expm(linalg_lib, E * dt)
         Fs = scipy.linalg.expm(E * dt)
         assert np.abs(F - Fs).max() / np.abs(Fs).max() < 1e-13, dt
@@ -330,12 +360,13 @@ def test_expm_pade_degrees_on_known_exponentials(linalg_lib):
         R = np.array([[0.0, -theta], [theta, 0.0]])
         exact = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
         assert np.abs(c_expm(linalg_lib, R) - exact).max() < 1e-15 * max(1.0, theta) * 50, theta
-    Nil = np.diag([2.0, 3.0, 5.0], k=1)       # exp = I + N + N^2/2 + N^3/6
+    Nil = np.diag([2.0, 3.0, 5.0], k=1)  # exp = I + N + N^2/2 + N^3/6
     exact = np.eye(4) + Nil + Nil @ Nil / 2 + Nil @ Nil @ Nil / 6
     assert np.abs(c_expm(linalg_lib, Nil) - exact).max() <= 1e-15 * np.abs(exact).max() * 4
 
 
 # -------------------------------------------------------------------- the FMU
+
 
 def test_fmpy_validate_reports_no_problems(plant_fmu):
     assert validate_fmu(str(plant_fmu)) == []
@@ -351,15 +382,19 @@ def test_model_description_declares_interface(plant_fmu):
     assert md.variableNamingConvention == "structured"
     assert [v.name for v in md.modelVariables] == [v.name for v in decl.variables()]
     for v, d in zip(md.modelVariables, decl.variables()):
-        assert (v.valueReference, v.causality, v.variability, v.type) == \
-               (d.value_reference, d.causality, d.variability, d.type)
+        assert (v.valueReference, v.causality, v.variability, v.type) == (
+            d.value_reference,
+            d.causality,
+            d.variability,
+            d.type,
+        )
         if d.start is not None:
-            assert float(v.start) == d.start           # exact round trip of the SI start
+            assert float(v.start) == d.start  # exact round trip of the SI start
         if d.unit:
             assert v.unit == d.unit
     units = {u.name: u for u in md.unitDefinitions}
     ft = units["m"].displayUnits[0]
-    assert ft.name == "ft" and abs(ft.factor * FT - 1) < 1e-15      # display = factor * SI
+    assert ft.name == "ft" and abs(ft.factor * FT - 1) < 1e-15  # display = factor * SI
     deps = {u.variable.name: u.dependencies for u in md.outputs}
     assert set(deps) == set(OUTPUTS)
     states = {v.name for v in decl.declaration().states}
@@ -372,19 +407,29 @@ def test_model_description_declares_interface(plant_fmu):
     assert {u.variable.name for u in md.initialUnknowns} == set(OUTPUTS) | states | derivatives
     de = md.defaultExperiment
     model_decl = decl.declaration().model
-    assert tuple(float(x) for x in (de.startTime, de.stopTime, de.stepSize)) == (model_decl["default_start"],
-                                                       model_decl["default_stop"], model_decl["default_step"])
+    assert tuple(float(x) for x in (de.startTime, de.stopTime, de.stepSize)) == (
+        model_decl["default_start"],
+        model_decl["default_stop"],
+        model_decl["default_step"],
+    )
 
 
 def test_fmu_archive_carries_sources_and_binaries(plant_fmu):
     """Sources, the generated files and one binary per FMI 2.0 platform whose
     compiler is here (linux64 always; win64 with mingw: wingflap.fmi.platforms)."""
     from wingflap.fmi import platforms as plat
+
     names = set(zipfile.ZipFile(plant_fmu).namelist())
-    binaries = {f"binaries/{p.fmi2}/WingFlap{p.suffix}" for p in plat.for_fmi("2.0")
-                if p is plat.NATIVE or not p.compiler_missing()}
-    expected = {"modelDescription.xml", "sources/buildDescription.xml", "sources/variables.h"} | binaries \
+    binaries = {
+        f"binaries/{p.fmi2}/WingFlap{p.suffix}"
+        for p in plat.for_fmi("2.0")
+        if p is plat.NATIVE or not p.compiler_missing()
+    }
+    expected = (
+        {"modelDescription.xml", "sources/buildDescription.xml", "sources/variables.h"}
+        | binaries
         | {f"sources/{p.name}" for p in build_native.source_files("WingFlap")}
+    )
     assert expected <= names
     assert {n for n in names if n.startswith("binaries/") and not n.endswith("/")} == binaries
     assert not any("\\" in n for n in names)
@@ -409,6 +454,7 @@ def test_loads_feed_through_from_inputs_only(driver):
 
 # -------------------------------------------------------------- the C host
 
+
 @pytest.fixture(scope="module")
 def host_exe(tmp_path_factory):
     return harness.compile_host(tmp_path_factory.mktemp("host"))
@@ -423,8 +469,9 @@ def test_c_host_full_sequence_matches_fmpy(host_exe, unzipped, driver):
     two instances at once: all checks pass and the outputs equal fmpy's bit for bit."""
     de = decl.declaration().model
     stop, step = de["default_stop"], de["default_step"]
-    res = harness.run_host(host_exe, unzipped, stop=stop, step=step, every=250, sets=HOST_SETS,
-                           state=True, instances=2, repeat=2)
+    res = harness.run_host(
+        host_exe, unzipped, stop=stop, step=step, every=250, sets=HOST_SETS, state=True, instances=2, repeat=2
+    )
     assert res.ok, res.stdout[-2000:] + res.stderr[-2000:]
     assert len(res.checks) == 2 * (1 + 2 * 2 + 2) and all(res.checks.values()), res.checks
     assert res.output_names == OUTPUTS
@@ -443,14 +490,23 @@ def test_c_host_under_valgrind_is_clean(host_exe, unzipped):
     valgrind = shutil.which("valgrind")
     if not valgrind:
         pytest.skip("valgrind not installed")
-    res = harness.run_host(host_exe, unzipped, stop=0.05, step=1e-3, every=10, sets=HOST_SETS, state=True,
-                           instances=2, repeat=2,
-                           wrapper=[valgrind, "--quiet", "--error-exitcode=99", "--leak-check=full",
-                                    "--errors-for-leak-kinds=definite"])
+    res = harness.run_host(
+        host_exe,
+        unzipped,
+        stop=0.05,
+        step=1e-3,
+        every=10,
+        sets=HOST_SETS,
+        state=True,
+        instances=2,
+        repeat=2,
+        wrapper=[valgrind, "--quiet", "--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=definite"],
+    )
     assert res.ok, res.stderr[-3000:]
 
 
 # ------------------------------------------------------- rebuild from sources
+
 
 def test_fmpy_compile_from_the_fmus_sources_gives_identical_results(plant_fmu, tmp_path, driver):
     """Remove the binary, rebuild it the way `fmpy compile` does (CMake, from
@@ -458,6 +514,7 @@ def test_fmpy_compile_from_the_fmus_sources_gives_identical_results(plant_fmu, t
     if not shutil.which("cmake"):
         pytest.skip("cmake not installed")
     from fmpy.build import build_platform_binary
+
     rebuilt = harness.unzip(plant_fmu, tmp_path / "rebuilt")
     (rebuilt / "binaries" / "linux64" / "WingFlap.so").unlink()
     build_platform_binary(rebuilt, build_dir=_mkdir(tmp_path / "cmake"))
@@ -478,18 +535,20 @@ def _mkdir(p: Path) -> Path:
 
 # ----------------------------------------------------------------- docs
 
+
 def test_docs_contain_the_generated_variables_table():
     text = build_native.docs_file("WingFlap").read_text()
-    assert build_native.variables_markdown("WingFlap") in text, \
-        "docs/fmu.md is stale: run wingflap build --update-docs"
+    assert build_native.variables_markdown("WingFlap") in text, "docs/fmu.md is stale: run wingflap build --update-docs"
 
 
 # ----------------------------------------------------------------- build
+
 
 def test_ensure_built_rebuilds_only_when_stale(tmp_path):
     """Built once; not rebuilt while newer than its inputs; rebuilt when any
     input (here: made to look newer by ageing the FMU) is newer."""
     import os
+
     fmu = build_native.ensure_built(tmp_path, models=["WingFlap"])["WingFlap"]
     first = fmu.stat().st_mtime_ns
     assert not build_native.is_stale(fmu, "WingFlap")

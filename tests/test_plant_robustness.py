@@ -5,6 +5,7 @@ the instance works again after fmi2Reset (or fmi2SetFMUstate).
 Called through ctypes directly (not fmpy's wrappers) so that status codes,
 NULL pointers and the raw logger text are visible.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -14,12 +15,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import read_model_description
-from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2StepFinishedTYPE)
+from fmpy.fmi2 import (
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2StepFinishedTYPE,
+)
 
-from wingflap.physics import model
-from wingflap.fmi import host as harness
 from wingflap import declarations as decl
+from wingflap.fmi import host as harness
+from wingflap.physics import model
 
 OK, ERROR = 0, 3
 CS, ME = 1, 0
@@ -41,23 +47,27 @@ class Raw:
         self.guid = md.guid.encode()
         self.lib = ctypes.CDLL(str(unzipdir / "binaries" / "linux64" / "WingFlap.so"))
         self.messages: list[tuple[int, str, str]] = []
-        self.alloc_budget = None          # None: unlimited; n: the (n+1)-th allocation fails
+        self.alloc_budget = None  # None: unlimited; n: the (n+1)-th allocation fails
         self._logger = fmi2CallbackLoggerTYPE(self._log)
         self._alloc = fmi2CallbackAllocateMemoryTYPE(self._calloc)
         self._free = fmi2CallbackFreeMemoryTYPE(lambda p: libc.free(p))
-        self.callbacks = fmi2CallbackFunctions(self._logger, self._alloc, self._free,
-                                               fmi2StepFinishedTYPE(), None)
+        self.callbacks = fmi2CallbackFunctions(self._logger, self._alloc, self._free, fmi2StepFinishedTYPE(), None)
         L = self.lib
         L.fmi2Instantiate.restype = c_void_p
         L.fmi2Instantiate.argtypes = [c_char_p, c_int, c_char_p, c_char_p, c_void_p, c_int, c_int]
         L.fmi2FreeInstance.argtypes = [c_void_p]
         L.fmi2FreeInstance.restype = None
-        for name in ("fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2Terminate",
-                     "fmi2Reset", "fmi2CancelStep"):
+        for name in (
+            "fmi2EnterInitializationMode",
+            "fmi2ExitInitializationMode",
+            "fmi2Terminate",
+            "fmi2Reset",
+            "fmi2CancelStep",
+        ):
             getattr(L, name).argtypes = [c_void_p]
         L.fmi2SetupExperiment.argtypes = [c_void_p, c_int, c_double, c_double, c_int, c_double]
         L.fmi2DoStep.argtypes = [c_void_p, c_double, c_double, c_int]
-        for name, t in (("Real", c_double), ("Integer", c_int), ("Boolean", c_int)):
+        for name in ("Real", "Integer", "Boolean"):
             getattr(L, f"fmi2Get{name}").argtypes = [c_void_p, c_void_p, c_size_t, c_void_p]
             getattr(L, f"fmi2Set{name}").argtypes = [c_void_p, c_void_p, c_size_t, c_void_p]
         L.fmi2SetRealInputDerivatives.argtypes = [c_void_p, c_void_p, c_size_t, c_void_p, c_void_p]
@@ -69,8 +79,13 @@ class Raw:
         L.fmi2SerializeFMUstate.argtypes = [c_void_p, c_void_p, c_void_p, c_size_t]
         L.fmi2DeSerializeFMUstate.argtypes = [c_void_p, c_void_p, c_size_t, c_void_p]
         L.fmi2SetDebugLogging.argtypes = [c_void_p, c_int, c_size_t, c_void_p]
-        for name in ("fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
-                     "fmi2GetBooleanStatus", "fmi2GetStringStatus"):
+        for name in (
+            "fmi2GetStatus",
+            "fmi2GetRealStatus",
+            "fmi2GetIntegerStatus",
+            "fmi2GetBooleanStatus",
+            "fmi2GetStringStatus",
+        ):
             getattr(L, name).argtypes = [c_void_p, c_int, c_void_p]
 
     def _log(self, env, name, status, category, message):
@@ -86,8 +101,7 @@ class Raw:
     # -------------------------------------------------------------- calls
     def instantiate(self, guid=None, kind=CS, callbacks=True, name=b"raw"):
         cb = byref(self.callbacks) if callbacks is True else callbacks
-        return self.lib.fmi2Instantiate(name, kind, self.guid if guid is None else guid,
-                                        b"file:///tmp/", cb, 0, 0)
+        return self.lib.fmi2Instantiate(name, kind, self.guid if guid is None else guid, b"file:///tmp/", cb, 0, 0)
 
     def start(self, params=None, stop=None):
         """Instantiate, set params (SI), set up, initialise; the component."""
@@ -181,10 +195,23 @@ def assert_error(raw, status, *fragments):
 # ------------------------------------------------------------ parameters
 
 BAD_PARAMETERS = [
-    {"b": -1.0}, {"b": 0.0}, {"m": 0.0}, {"x_EA": 1.5}, {"x_EA": -1.0}, {"c": 2.0}, {"c": -1.0},
-    {"I_alpha": -0.5}, {"I_beta": 0.0}, {"K_h": -1.0}, {"rho": -1e-3}, {"V": -10.0},
-    {"zeta_beta": -0.01}, {"wagner_beta_1": 0.0}, {"kussner_beta_2": -1.0},
-    {"f_b_distribution": 2}, {"S_alpha": 30.0},           # S_alpha^2 > m I_alpha: indefinite mass
+    {"b": -1.0},
+    {"b": 0.0},
+    {"m": 0.0},
+    {"x_EA": 1.5},
+    {"x_EA": -1.0},
+    {"c": 2.0},
+    {"c": -1.0},
+    {"I_alpha": -0.5},
+    {"I_beta": 0.0},
+    {"K_h": -1.0},
+    {"rho": -1e-3},
+    {"V": -10.0},
+    {"zeta_beta": -0.01},
+    {"wagner_beta_1": 0.0},
+    {"kussner_beta_2": -1.0},
+    {"f_b_distribution": 2},
+    {"S_alpha": 30.0},  # S_alpha^2 > m I_alpha: indefinite mass
     {"S_beta": 1.0, "I_beta": 0.01},
 ]
 
@@ -199,9 +226,17 @@ def test_non_physical_parameters_fail_initialization_with_the_models_message(raw
     assert_recovers_after_reset(raw, c)
 
 
-@pytest.mark.parametrize("name,value", [("b", float("nan")), ("K_alpha", float("inf")),
-                                        ("V", float("-inf")), ("u", float("nan")), ("w_G", float("inf")),
-                                        ("f_b", float("nan"))])
+@pytest.mark.parametrize(
+    "name,value",
+    [
+        ("b", float("nan")),
+        ("K_alpha", float("inf")),
+        ("V", float("-inf")),
+        ("u", float("nan")),
+        ("w_G", float("inf")),
+        ("f_b", float("nan")),
+    ],
+)
 def test_non_finite_values_are_refused_when_set(raw, name, value):
     c = raw.instantiate()
     assert_error(raw, raw.set(c, name, value), name, "is not finite")
@@ -253,6 +288,7 @@ def test_tunable_speed_change_mid_run_matches_model(raw):
 
 # ------------------------------------------------------------ state machine
 
+
 def test_calls_out_of_order_are_refused(raw):
     L = raw.lib
     cases = [
@@ -261,20 +297,20 @@ def test_calls_out_of_order_are_refused(raw):
         ("fmi2Terminate", L.fmi2Terminate),
         ("fmi2GetReal", lambda c: raw.get(c, [VR["h"]])[0]),
     ]
-    for fname, call in cases:                         # in Instantiated
+    for fname, call in cases:  # in Instantiated
         c = raw.instantiate()
         assert_error(raw, call(c), fname, "illegal call in state Instantiated")
         assert_recovers_after_reset(raw, c)
-    c = raw.start()                                    # in InitializationMode
+    c = raw.start()  # in InitializationMode
     assert_error(raw, L.fmi2EnterInitializationMode(c), "fmi2EnterInitializationMode", "InitializationMode")
     assert_recovers_after_reset(raw, c)
     c = raw.start()
-    assert L.fmi2ExitInitializationMode(c) == OK       # in StepMode
+    assert L.fmi2ExitInitializationMode(c) == OK  # in StepMode
     assert_error(raw, raw.setup(c), "fmi2SetupExperiment", "StepMode")
     assert_recovers_after_reset(raw, c)
     c = raw.start()
     assert L.fmi2ExitInitializationMode(c) == OK
-    assert L.fmi2Terminate(c) == OK                    # in Terminated
+    assert L.fmi2Terminate(c) == OK  # in Terminated
     assert_error(raw, raw.step(c, 0.0, 1e-3), "fmi2DoStep", "Terminated")
     assert_recovers_after_reset(raw, c)
 
@@ -288,13 +324,17 @@ def test_error_state_refuses_stepping_until_reset(raw):
 
 # ------------------------------------------------------------ stepping
 
-@pytest.mark.parametrize("t,h,fragments", [
-    (0.0, 0.0, ("communicationStepSize", "> 0")),
-    (0.0, -1e-3, ("communicationStepSize", "> 0")),
-    (0.0, float("nan"), ("communicationStepSize",)),
-    (0.5, 1e-3, ("currentCommunicationPoint = 0.5", "does not match", "time 0")),
-    (0.0, 2.0, ("past stopTime",)),
-])
+
+@pytest.mark.parametrize(
+    "t,h,fragments",
+    [
+        (0.0, 0.0, ("communicationStepSize", "> 0")),
+        (0.0, -1e-3, ("communicationStepSize", "> 0")),
+        (0.0, float("nan"), ("communicationStepSize",)),
+        (0.5, 1e-3, ("currentCommunicationPoint = 0.5", "does not match", "time 0")),
+        (0.0, 2.0, ("past stopTime",)),
+    ],
+)
 def test_bad_steps_are_refused(raw, t, h, fragments):
     c = raw.start(stop=1.0)
     assert raw.lib.fmi2ExitInitializationMode(c) == OK
@@ -306,10 +346,10 @@ def test_communication_point_tolerance_is_relative_1e9(raw):
     c = raw.start()
     assert raw.lib.fmi2ExitInitializationMode(c) == OK
     t = 0.0
-    for _ in range(1000):                 # drifting sum of 1e-3 on the master's side
+    for _ in range(1000):  # drifting sum of 1e-3 on the master's side
         assert raw.step(c, t, 1e-3) == OK
         t += 1e-3
-    assert raw.step(c, t * (1 + 5e-10), 1e-3) == OK          # within 1e-9 relative
+    assert raw.step(c, t * (1 + 5e-10), 1e-3) == OK  # within 1e-9 relative
     t += 1e-3
     assert_error(raw, raw.step(c, t * (1 + 1e-8), 1e-3), "does not match")
     raw.lib.fmi2FreeInstance(c)
@@ -350,11 +390,11 @@ def test_cancel_step_not_supported_and_status_queries(raw):
     for k in range(3):
         assert raw.step(c, k * 1e-3, 1e-3) == OK
     t = c_double()
-    assert L.fmi2GetRealStatus(c, 2, byref(t)) == OK and abs(t.value - 3e-3) < 1e-18   # fmi2LastSuccessfulTime
+    assert L.fmi2GetRealStatus(c, 2, byref(t)) == OK and abs(t.value - 3e-3) < 1e-18  # fmi2LastSuccessfulTime
     b = c_int(7)
-    assert L.fmi2GetBooleanStatus(c, 3, byref(b)) == OK and b.value == 0                # fmi2Terminated
+    assert L.fmi2GetBooleanStatus(c, 3, byref(b)) == OK and b.value == 0  # fmi2Terminated
     s = c_int(7)
-    assert L.fmi2GetStatus(c, 0, byref(s)) == OK and s.value == OK                      # fmi2DoStepStatus
+    assert L.fmi2GetStatus(c, 0, byref(s)) == OK and s.value == OK  # fmi2DoStepStatus
     assert_error(raw, L.fmi2GetStringStatus(c, 1, byref(c_char_p())), "no asynchronous step")
     assert_recovers_after_reset(raw, c)
     c = raw.start()
@@ -364,6 +404,7 @@ def test_cancel_step_not_supported_and_status_queries(raw):
 
 
 # ------------------------------------------------------------ references, pointers
+
 
 def test_wrong_value_references_and_types(raw):
     L = raw.lib
@@ -416,9 +457,10 @@ def test_instantiate_refuses_bad_arguments(raw):
     raw.lib.fmi2FreeInstance(me)
     assert raw.instantiate(name=b"") is None
     assert "instanceName" in raw.last()
-    assert raw.instantiate(callbacks=None) is None          # no callbacks: nothing to log to, no crash
-    no_alloc = fmi2CallbackFunctions(raw._logger, fmi2CallbackAllocateMemoryTYPE(), raw._free,
-                                     fmi2StepFinishedTYPE(), None)
+    assert raw.instantiate(callbacks=None) is None  # no callbacks: nothing to log to, no crash
+    no_alloc = fmi2CallbackFunctions(
+        raw._logger, fmi2CallbackAllocateMemoryTYPE(), raw._free, fmi2StepFinishedTYPE(), None
+    )
     assert raw.instantiate(callbacks=byref(no_alloc)) is None
     assert "allocateMemory" in raw.last()
 
@@ -427,10 +469,10 @@ def test_allocation_failures_are_reported(raw):
     raw.alloc_budget = 0
     assert raw.instantiate() is None
     assert "out of memory" in raw.last()
-    raw.alloc_budget = 1                 # the instance, not its name
+    raw.alloc_budget = 1  # the instance, not its name
     assert raw.instantiate() is None
     assert "out of memory" in raw.last()
-    raw.alloc_budget = 2                 # instance and name, then the FMU state fails
+    raw.alloc_budget = 2  # instance and name, then the FMU state fails
     c = raw.start()
     st = raw.lib.fmi2GetFMUstate(c, byref(c_void_p()))
     assert_error(raw, st, "fmi2GetFMUstate", "out of memory")
@@ -445,14 +487,16 @@ def test_debug_logging_categories(raw):
     assert L.fmi2SetDebugLogging(c, 1, 1, cats) == OK
     raw.messages.clear()
     assert raw.setup(c) == OK
-    assert ("logCalls" in {cat for _, cat, _ in raw.messages}
-            and any("fmi2SetupExperiment" in m for _, _, m in raw.messages))
+    assert "logCalls" in {cat for _, cat, _ in raw.messages} and any(
+        "fmi2SetupExperiment" in m for _, _, m in raw.messages
+    )
     bad = (c_char_p * 1)(b"logNonsense")
     assert_error(raw, L.fmi2SetDebugLogging(c, 1, 1, bad), "unknown log category 'logNonsense'")
     assert_recovers_after_reset(raw, c)
 
 
 # ------------------------------------------------------------ FMU state
+
 
 def serialized(raw, c):
     s = c_void_p()
@@ -479,17 +523,20 @@ def corrupt(data: bytes, offset: int) -> bytes:
     return bytes(b)
 
 
-@pytest.mark.parametrize("damage,fragments", [
-    (lambda d: d[:-1], ("wrong size",)),
-    (lambda d: d[:10], ("truncated",)),
-    (lambda d: d + b"\0", ("wrong size",)),
-    (lambda d: b"", ("truncated",)),
-    (lambda d: corrupt(d, 0), ("bad magic",)),
-    (lambda d: corrupt(d, 8), ("unsupported state version",)),
-    (lambda d: corrupt(d, 12), ("state of another model",)),
-    (lambda d: corrupt(d, 40), ("checksum mismatch",)),          # payload: machine state
-    (lambda d: corrupt(d, len(d) - 3), ("checksum mismatch",)),  # payload: last state variable
-])
+@pytest.mark.parametrize(
+    "damage,fragments",
+    [
+        (lambda d: d[:-1], ("wrong size",)),
+        (lambda d: d[:10], ("truncated",)),
+        (lambda d: d + b"\0", ("wrong size",)),
+        (lambda d: b"", ("truncated",)),
+        (lambda d: corrupt(d, 0), ("bad magic",)),
+        (lambda d: corrupt(d, 8), ("unsupported state version",)),
+        (lambda d: corrupt(d, 12), ("state of another model",)),
+        (lambda d: corrupt(d, 40), ("checksum mismatch",)),  # payload: machine state
+        (lambda d: corrupt(d, len(d) - 3), ("checksum mismatch",)),  # payload: last state variable
+    ],
+)
 def test_corrupted_or_truncated_serialized_state_is_rejected(raw, damage, fragments):
     c = stepped(raw)
     data = damage(serialized(raw, c))
@@ -523,7 +570,7 @@ def test_set_fmu_state_recovers_from_the_error_state(raw):
     s = c_void_p()
     assert raw.lib.fmi2GetFMUstate(c, byref(s)) == OK
     y = raw.outputs(c)
-    assert raw.step(c, 99.0, 1e-3) == ERROR                     # wrong time: error state
+    assert raw.step(c, 99.0, 1e-3) == ERROR  # wrong time: error state
     assert raw.lib.fmi2SetFMUstate(c, s) == OK
     np.testing.assert_array_equal(raw.outputs(c), y)
     assert raw.step(c, 10e-3, 1e-3) == OK

@@ -19,6 +19,7 @@ glibc's sin like x86-64 and is bit-identical with either input.
 
 Skips, with the reason, where wine, qemu or a cross compiler is absent.
 """
+
 from __future__ import annotations
 
 import re
@@ -37,10 +38,11 @@ from wingflap.fmus import fmi3 as build_fmi3
 from wingflap.fmus import native as build_native
 
 MODELS = build_native.available_models()
-STOP = 0.5          # s of each run (500 steps of the default 1 ms)
+STOP = 0.5  # s of each run (500 steps of the default 1 ms)
 WIN_WIGGLE_TOL = 1e-14
-CASES = [(m, "2.0", p.name) for m in MODELS for p in plat.for_fmi("2.0") if p is not plat.NATIVE] + \
-        [(m, "3.0", p.name) for m in MODELS for p in plat.for_fmi("3.0") if p is not plat.NATIVE]
+CASES = [(m, "2.0", p.name) for m in MODELS for p in plat.for_fmi("2.0") if p is not plat.NATIVE] + [
+    (m, "3.0", p.name) for m in MODELS for p in plat.for_fmi("3.0") if p is not plat.NATIVE
+]
 
 
 def _skip_unless_buildable(p: plat.Platform) -> None:
@@ -73,6 +75,7 @@ def fmu_dir(native_fmu, tmp_path_factory):
                 zf.extractall(folder)
             done[key] = folder
         return done[key]
+
     return get
 
 
@@ -86,6 +89,7 @@ def hosts(tmp_path_factory):
         if (p.name, version) not in done:
             done[p.name, version] = plat.compile_host(p, version, folder / p.name)
         return done[p.name, version]
+
     return get
 
 
@@ -95,9 +99,11 @@ def _spec(folder: Path, constant: bool) -> str:
     text = host_spec(folder, host.model_description(folder), stop_time=STOP)
     text = re.sub(r"^every \d+$", "every 1", text, flags=re.M)
     if constant:
+
         def hold(m):
             value, amp = float(m.group(2)), float(m.group(3))
             return f"input {m.group(1)} {value + amp!r} 0.0 {m.group(4)}"
+
         text = re.sub(r"^input (R \d+) (\S+) (\S+) (.*)$", hold, text, flags=re.M)
     return text
 
@@ -110,6 +116,7 @@ def _run(p: plat.Platform, folder: Path, version: str, hosts, constant: bool):
 
 
 # ------------------------------------------------------------- run them
+
 
 @pytest.mark.parametrize("model,version,platform", CASES)
 def test_binary_runs_as_linux64_does(model, version, platform, fmu_dir, hosts):
@@ -131,14 +138,16 @@ def test_binary_runs_as_linux64_does(model, version, platform, fmu_dir, hosts):
             a, b = ref.rows[key], got.rows[key]
             assert a.shape == b.shape and np.all(np.isfinite(a))
             if constant or p is plat.AARCH64:
-                assert np.array_equal(a, b), \
+                assert np.array_equal(a, b), (
                     f"{platform} {key}: not bit-identical (largest difference {np.max(np.abs(a - b)):.3g})"
+                )
             else:
                 scale = np.maximum(1.0, np.max(np.abs(a), axis=0))
                 assert np.max(np.abs(a - b) / scale) <= WIN_WIGGLE_TOL
 
 
 # ------------------------------------------------------- what they export
+
 
 def _elf_exports(path: Path, p: plat.Platform) -> set:
     nm = "aarch64-linux-gnu-nm" if p is plat.AARCH64 and shutil.which("aarch64-linux-gnu-nm") else "nm"
@@ -184,8 +193,9 @@ def test_every_binary_exports_only_the_fmi_functions(model, version, fmu_dir):
             assert p.compiler_missing(), f"{lib.name} missing for {p.name} though its compiler works"
             continue
         names = _exports(lib, p)
-        assert names and all(n.startswith(prefix) for n in names), \
+        assert names and all(n.startswith(prefix) for n in names), (
             f"{p.name} exports more than {prefix}*: {sorted(n for n in names if not n.startswith(prefix))}"
+        )
         get_state = "fmi2GetFMUstate" if version == "2.0" else "fmi3GetFMUState"
         assert {f"{prefix}DoStep", f"{prefix}FreeInstance", get_state} <= names
         sets[p.name] = names
@@ -208,6 +218,7 @@ def test_fmi2_fmus_carry_no_arm_binary_and_fmi3_three(fmu_dir):
 
 
 # ------------------------------------------------------------ the builds
+
 
 @pytest.mark.parametrize("platform", [p.name for p in plat.PLATFORMS])
 def test_a_warning_fails_the_build_on_every_compiler(platform, tmp_path):

@@ -5,6 +5,7 @@ parameters, and a user's own Python slave (controllers/template.py) built with
 Only the pythonfmu flavour and the native plant are built here (fixtures
 ``pythonfmu_dist`` of conftest and ``plant_fmu`` of conftest).
 """
+
 from __future__ import annotations
 
 import math
@@ -19,10 +20,10 @@ import scipy.linalg
 from fmpy import read_model_description
 from test_controllers import Fmu
 
-from wingflap.fmus import pythonfmu as build_controllers
-from wingflap.physics import model
 from wingflap import declarations as decl
+from wingflap.fmus import pythonfmu as build_controllers
 from wingflap.paths import REPO
+from wingflap.physics import model
 
 NAMES = tuple(build_controllers.FMUS)
 PAPER = [f"x[{k}]" for k in range(1, 11)]
@@ -32,21 +33,40 @@ H = 1e-3
 
 def _interface(md) -> dict:
     """A model description as plain values (fmpy's unit objects compare by identity)."""
+
     def start(v):
         if v.start is None:
             return None
         return int(v.start) if v.type == "Integer" else float(v.start)
-    units = sorted((u.name, tuple(getattr(u.baseUnit, k) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad",
-                                                                   "factor", "offset")),
-                    tuple((d.name, d.factor, d.offset) for d in u.displayUnits)) for u in md.unitDefinitions)
+
+    units = sorted(
+        (
+            u.name,
+            tuple(getattr(u.baseUnit, k) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset")),
+            tuple((d.name, d.factor, d.offset) for d in u.displayUnits),
+        )
+        for u in md.unitDefinitions
+    )
     return {
-        "variables": [(v.name, v.valueReference, v.causality, v.variability, v.initial, v.type, v.unit,
-                       v.displayUnit, start(v), v.description) for v in md.modelVariables],
+        "variables": [
+            (
+                v.name,
+                v.valueReference,
+                v.causality,
+                v.variability,
+                v.initial,
+                v.type,
+                v.unit,
+                v.displayUnit,
+                start(v),
+                v.description,
+            )
+            for v in md.modelVariables
+        ],
         "outputs": [(o.variable.name, sorted(d.name for d in o.dependencies)) for o in md.outputs],
         "initial_unknowns": sorted(u.variable.name for u in md.initialUnknowns),
         "units": units,
-        "experiment": (md.defaultExperiment.startTime, md.defaultExperiment.stopTime,
-                       md.defaultExperiment.stepSize),
+        "experiment": (md.defaultExperiment.startTime, md.defaultExperiment.stopTime, md.defaultExperiment.stepSize),
     }
 
 
@@ -77,23 +97,32 @@ def test_fmu_bundles_the_declarations_it_reads(pythonfmu_dist, name):
     with zipfile.ZipFile(pythonfmu_dist / f"{name}.fmu") as z:
         files = set(z.namelist())
     assert f"resources/wingflap/fmu_src/{name}/model.toml" in files
-    assert {"resources/wingflap/fmu_src/common/units.toml", "resources/wingflap/fmu_src/WingFlap/model.toml",
-            "resources/fmu_common.py", "resources/wingflap/declarations.py", "resources/wingflap/paths.py"} <= files
+    assert {
+        "resources/wingflap/fmu_src/common/units.toml",
+        "resources/wingflap/fmu_src/WingFlap/model.toml",
+        "resources/fmu_common.py",
+        "resources/wingflap/declarations.py",
+        "resources/wingflap/paths.py",
+    } <= files
 
 
-@pytest.mark.parametrize("edit, message", [
-    (('name="g_h" valueReference="0"', 'name="g_hh" valueReference="0"'), "name is 'g_hh'"),
-    (('description="plunge velocity gain', 'description="a gain'), "description is 'a gain"),
-    (('unit="N.m/m"', 'unit="m"'), "has unit 'm' in modelDescription.xml, 'N.m/m' in the declaration"),
-    (('dependencies="3 4"', 'dependencies="3"'), "output 'u' depends on ['h_dot'] in modelDescription.xml"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (('name="g_h" valueReference="0"', 'name="g_hh" valueReference="0"'), "name is 'g_hh'"),
+        (('description="plunge velocity gain', 'description="a gain'), "description is 'a gain"),
+        (('unit="N.m/m"', 'unit="m"'), "has unit 'm' in modelDescription.xml, 'N.m/m' in the declaration"),
+        (('dependencies="3 4"', 'dependencies="3"'), "output 'u' depends on ['h_dot'] in modelDescription.xml"),
+    ],
+)
 def test_repair_refuses_a_description_that_is_not_the_declared_one(pythonfmu_dist, edit, message):
     """The build's check of a slave's registration against its declaration fires (on
     the built VelocityFeedback's description, edited as a wrong registration would)."""
     from wingflap.fmus.description import repair
+
     with zipfile.ZipFile(pythonfmu_dist / "VelocityFeedback.fmu") as z:
         xml = z.read("modelDescription.xml").decode()
-    assert repair(xml, model="VelocityFeedback")       # as built: accepted
+    assert repair(xml, model="VelocityFeedback")  # as built: accepted
     assert edit[0] in xml
     with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
         repair(xml.replace(edit[0], edit[1], 1), model="VelocityFeedback")
@@ -151,11 +180,14 @@ def test_mbb_switching_signal_output_and_gain(pythonfmu_dist, mode):
         f.slave.setReal([f.vr[n] for n in PAPER], list(x))
         u, s = f.get(["u", "s"])
         assert s == pytest.approx(math.fsum(K10 * x), rel=1e-15, abs=1e-300)
-        want = -u_max * min(1.0, max(-1.0, s / delta)) if mode == 0 else \
-            (0.0 if abs(s) <= delta else -u_max * math.copysign(1.0, s))
+        want = (
+            -u_max * min(1.0, max(-1.0, s / delta))
+            if mode == 0
+            else (0.0 if abs(s) <= delta else -u_max * math.copysign(1.0, s))
+        )
         assert u == pytest.approx(want, rel=1e-15, abs=0)
         seen.add("in" if abs(s) <= delta else "out")
-    assert seen == {"in", "out"}       # both branches of the law were exercised
+    assert seen == {"in", "out"}  # both branches of the law were exercised
     f.close()
 
 
@@ -163,6 +195,7 @@ def test_calculated_parameter_is_refused_when_set_or_read_too_early(pythonfmu_di
     """FMI 2.0: a calculated parameter is never set, and read only from initialisation
     on; both refusals are logged naming the variable (pythonfmu: fmi2Fatal)."""
     from raw_fmi import RawSlave
+
     rs = RawSlave(str(pythonfmu_dist / "LQR.fmu"), "k_guard")
     vr = {v.name: v.valueReference for v in rs.md.modelVariables}
     s = rs.fmu
@@ -171,7 +204,7 @@ def test_calculated_parameter_is_refused_when_set_or_read_too_early(pythonfmu_di
         s.getReal([vr["K[1]"]])
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
-    k1 = s.getReal([vr["K[1]"]])[0]          # readable in initializationMode: the design at the starts
+    k1 = s.getReal([vr["K[1]"]])[0]  # readable in initializationMode: the design at the starts
     with pytest.raises(Exception, match="fmi2SetReal failed"):
         s.setReal([vr["K[1]"]], [1.0])
     s.exitInitializationMode()
@@ -185,10 +218,16 @@ def test_calculated_parameter_is_refused_when_set_or_read_too_early(pythonfmu_di
 
 # ------------------------------------------------------------ a user's slave
 
+
 def build_user(script: Path, dist: Path) -> subprocess.CompletedProcess:
     """``python build_fmu.py --python SCRIPT --dist DIST`` from the repository root."""
-    return subprocess.run([sys.executable, "build_fmu.py", "--python", str(script), "--dist", str(dist)],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "build_fmu.py", "--python", str(script), "--dist", str(dist)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -203,6 +242,7 @@ def template_fmu(tmp_path_factory) -> Path:
 
 def test_template_builds_a_valid_fmu_with_units_and_dependencies(template_fmu):
     from fmpy.validation import validate_fmu
+
     assert validate_fmu(str(template_fmu)) == []
     md = read_model_description(str(template_fmu))
     by = {v.name: v for v in md.modelVariables}
@@ -239,8 +279,7 @@ to = "plant.u"
 """
 
 
-def test_template_in_a_scenario_with_the_native_plant_is_the_sampled_data_loop(template_fmu, plant_fmu,
-                                                                                 tmp_path):
+def test_template_in_a_scenario_with_the_native_plant_is_the_sampled_data_loop(template_fmu, plant_fmu, tmp_path):
     """The template (u = -k alpha_dot, k = 5 N.m.s/(m.rad)) referenced by path in a
     scenario file, with the native plant at the flutter speed (2 % flap damping:
     the open loop is neutral), run by wingflap.cosim.master. Oracle: the exact
@@ -260,7 +299,7 @@ def test_template_in_a_scenario_with_the_native_plant_is_the_sampled_data_loop(t
     sc_file.write_text(SCENARIO.format(stop=stop, step=H, V=V, k=k, fmu=f"../user/{template_fmu.name}"))
     sc = scenario.load(sc_file, dist=plant_fmu.parent)
     assert Path(sc.fmus["ctrl"].path).resolve() == user / template_fmu.name
-    assert master.step_order(sc) == ["ctrl", "plant"]   # u feeds through: the controller first
+    assert master.step_order(sc) == ["ctrl", "plant"]  # u feeds through: the controller first
     r = master.run(sc, plot=False)
     d = {n: r.data[:, i] for i, n in enumerate(r.names)}
 
@@ -291,6 +330,7 @@ def test_template_in_a_scenario_with_the_native_plant_is_the_sampled_data_loop(t
 
 def test_template_refuses_a_non_finite_gain_and_input_by_name(template_fmu):
     from raw_fmi import RawSlave
+
     rs = RawSlave(str(template_fmu), "user_bad")
     vr = {v.name: v.valueReference for v in rs.md.modelVariables}
     s = rs.fmu
@@ -300,7 +340,7 @@ def test_template_refuses_a_non_finite_gain_and_input_by_name(template_fmu):
     s.setReal([vr["k"]], [math.inf])
     with pytest.raises(Exception, match="fmi2ExitInitializationMode failed"):
         s.exitInitializationMode()
-    s.setReal([vr["k"]], [2.0])                  # corrected: initialisation can finish
+    s.setReal([vr["k"]], [2.0])  # corrected: initialisation can finish
     s.exitInitializationMode()
     s.setReal([vr["alpha_dot"]], [0.5])
     assert s.getReal([vr["u"]])[0] == -1.0
@@ -339,6 +379,7 @@ def test_a_plain_pythonfmu_slave_gets_the_safe_dependencies_and_no_units(tmp_pat
     fmu = build_controllers.build_user_fmu(script, tmp_path / "out")
     assert fmu == tmp_path / "out" / "PlainGain.fmu"
     from fmpy.validation import validate_fmu
+
     assert validate_fmu(str(fmu)) == []
     md = read_model_description(str(fmu))
     assert [(o.variable.name, [d.name for d in o.dependencies]) for o in md.outputs] == [("y", ["w"])]
@@ -361,8 +402,7 @@ class {cls}(WingflapSlave):
 # case -> (class name, unit of x, dependencies of u, the message expected)
 BAD = {
     "unknown unit": ("Mine", "furlong", ["x"], "variable 'x': unit 'furlong' is not in"),
-    "dependency on a non-input": ("Mine", "m", ["k"],
-                                  "output 'u' is said to depend on 'k', which is not an input"),
+    "dependency on a non-input": ("Mine", "m", ["k"], "output 'u' is said to depend on 'k', which is not an input"),
     "built-in class name": ("LQR", "m", ["x"], "rename the class LQR"),
 }
 
@@ -381,8 +421,9 @@ def test_a_user_slave_that_cannot_become_an_fmu_is_refused_with_one_message(tmp_
     assert build_user(script, tmp_path / "out").returncode == 0
 
 
-@pytest.mark.parametrize("stem, message", [("lqr", "a module of the built-in FMUs"),
-                                           ("nothere", "no such Python slave script")])
+@pytest.mark.parametrize(
+    "stem, message", [("lqr", "a module of the built-in FMUs"), ("nothere", "no such Python slave script")]
+)
 def test_reserved_or_missing_script_is_refused(tmp_path, stem, message):
     script = tmp_path / f"{stem}.py"
     if stem == "lqr":

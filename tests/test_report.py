@@ -2,6 +2,7 @@
 page's hygiene: no raw LaTeX or tags, no repeated titles, only local references),
 the figures' data against the shipped scenarios, the step-load equivalence Figs.
 12 and 13 rest on, and the growth-rate check turning a check 'unverified'."""
+
 from __future__ import annotations
 
 import json
@@ -10,17 +11,18 @@ import re
 import numpy as np
 import pytest
 
-from wingflap.cli import main as wingflap_cli
-from wingflap.cosim import master
-from wingflap.physics import model
-from wingflap.cosim import scenario as S
 from wingflap import units as U
-from wingflap.paths import SCENARIOS
+from wingflap.cli import main as wingflap_cli
 from wingflap.cli.report import main
+from wingflap.cosim import master
+from wingflap.cosim import scenario as S
+from wingflap.paths import SCENARIOS
+from wingflap.physics import model
 from wingflap.report import checks, runs
 from wingflap.report.figures import FIGURES
 
-MODELS = ["WingFlap", "VelocityFeedback", "LQR", "MBB", "FLC", "FuzzyPD", "Disturbance", "Actuator"]   # the report uses them all
+# the report uses them all
+MODELS = ["WingFlap", "VelocityFeedback", "LQR", "MBB", "FLC", "FuzzyPD", "Disturbance", "Actuator"]
 
 
 @pytest.fixture(scope="module")
@@ -52,11 +54,20 @@ def test_the_step_load_transient_is_the_free_response_from_its_deviation(dist):
     unchanged). Checked on the native plant at 0.9 V_F against a step-load run."""
     P_m = U.to_si("1 lbf/ft", "N/m")
     K_h = model.parameters()["K_h"]
-    base = {"record": ["plant.h", "plant.alpha", "plant.beta"], "master": {"stop": 3.0, "step": 1e-3},
-            "parameters": {"zeta_beta": 0.02, "V": "0.9 V_F"}, "fmu": {"plant": {"fmu": "WingFlap"}}}
-    step = dict(base, fmu={"plant": {"fmu": "WingFlap"},
-                           "load": {"fmu": "Disturbance", "parameters": {"kind": 2, "P_m": "1 lbf/ft"}}},
-                connection=[{"from": "load.f_b", "to": "plant.f_b", "derivative": "load.f_b_dot"}])
+    base = {
+        "record": ["plant.h", "plant.alpha", "plant.beta"],
+        "master": {"stop": 3.0, "step": 1e-3},
+        "parameters": {"zeta_beta": 0.02, "V": "0.9 V_F"},
+        "fmu": {"plant": {"fmu": "WingFlap"}},
+    }
+    step = dict(
+        base,
+        fmu={
+            "plant": {"fmu": "WingFlap"},
+            "load": {"fmu": "Disturbance", "parameters": {"kind": 2, "P_m": "1 lbf/ft"}},
+        },
+        connection=[{"from": "load.f_b", "to": "plant.f_b", "derivative": "load.f_b_dot"}],
+    )
     free = dict(base, parameters=dict(base["parameters"], h_0=-P_m / K_h))
     a = master.run(S.from_dict(step, dist=dist), out_dir=None, plot=False)
     b = master.run(S.from_dict(free, dist=dist), out_dir=None, plot=False)
@@ -70,9 +81,25 @@ def test_the_step_load_transient_is_the_free_response_from_its_deviation(dist):
 
 
 def test_a_check_resting_on_a_flagged_rate_is_not_passed():
-    r = runs.Run("open", "open loop", 0.88, "open loop", None, {"plant.alpha": -0.438}, {}, (0.5, 20.0), -1.148,
-                 rate_check={"plant.alpha": {"measured": -0.438, "predicted": -1.148,
-                                             "agrees": runs.rates_agree(-0.438, -1.148), "from_s": 0.5}})
+    r = runs.Run(
+        "open",
+        "open loop",
+        0.88,
+        "open loop",
+        None,
+        {"plant.alpha": -0.438},
+        {},
+        (0.5, 20.0),
+        -1.148,
+        rate_check={
+            "plant.alpha": {
+                "measured": -0.438,
+                "predicted": -1.148,
+                "agrees": runs.rates_agree(-0.438, -1.148),
+                "from_s": 0.5,
+            }
+        },
+    )
     c = checks.Check("it decays", True, "sigma -0.438", rests_on=[("open", "plant.alpha")])
     checks.apply_rate_flags([c], {"open": r})
     assert c.holds is None and c.status == "unverified" and "-1.148" in c.why
@@ -99,11 +126,14 @@ def test_every_figure_has_one_section_its_quotes_and_a_verdict(quick_report):
     for n in range(2, 14):
         sec = [s for s in sections if s.startswith(f"Fig. {n}:")]
         assert len(sec) == 1, f"no single section for Fig. {n}"
-        assert re.search(r"\*\*Verdict[^*]*: (reproduced|not reproduced|partly reproduced \(\d+ of \d+ checks "
-                         r"hold(; \d+ unverified)?\))\*\*", sec[0]), f"Fig. {n} has no verdict line"
+        assert re.search(
+            r"\*\*Verdict[^*]*: (reproduced|not reproduced|partly reproduced \(\d+ of \d+ checks "
+            r"hold(; \d+ unverified)?\))\*\*",
+            sec[0],
+        ), f"Fig. {n} has no verdict line"
         assert "> **Paper, caption:**" in sec[0] and "> **Paper, text:**" in sec[0]
         assert f"Fig. {n} re-made: Fig. {n}" not in sec[0]
-    for n in (4, 6, 7):          # the load models, each with its own verdict
+    for n in (4, 6, 7):  # the load models, each with its own verdict
         sec = [s for s in sections if s.startswith(f"Fig. {n}:")][0]
         assert len(re.findall(r"\*\*Verdict, ", sec)) == 2
 

@@ -12,6 +12,7 @@ controller's instants equal the oracle's loop map M^j w_0 to round-off (with a
 delay, and with the Actuator FMU coupled as the master couples it), and the
 co-simulated verdict on both sides of an eigenvalue boundary is the eigenvalues'.
 """
+
 from __future__ import annotations
 
 import math
@@ -53,7 +54,7 @@ def test_servo_step_response_closed_form():
     w, z = sv.omega_n, sv.zeta
     wd = w * math.sqrt(1 - z * z)
     for T in (1e-3, 5e-3, 20e-3):
-        _, Gam = DL.zoh(A, B, T)           # from rest, a unit command held over T
+        _, Gam = DL.zoh(A, B, T)  # from rest, a unit command held over T
         u = 1 - math.exp(-z * w * T) * (math.cos(wd * T) + z / math.sqrt(1 - z * z) * math.sin(wd * T))
         du = w / math.sqrt(1 - z * z) * math.exp(-z * w * T) * math.sin(wd * T)
         assert Gam[n, 0] == pytest.approx(u, rel=1e-12)
@@ -90,6 +91,7 @@ def test_lqr_gain_cache_is_the_design():
 
 # ------------------------------------------------------------------ against the co-simulation
 
+
 @pytest.fixture(scope="module")
 def dist(native_dist):
     return native_dist(["WingFlap", "VelocityFeedback", "LQR", "Actuator"])
@@ -107,24 +109,36 @@ def _states_at_samples(law_name, setup, k, stop, dist):
 
 def _law(name):
     if name == "velocity feedback":
-        return {"fmu": "VelocityFeedback", "inputs": [("h_dot", "h_dot"), ("alpha_dot", "alpha_dot")],
-                "parameters": {"g_h": 6.0, "g_alpha": 6.0}, "linear": DL.LinearLaw("vf", (6.0, 6.0)), "bounded": False}
-    return {"fmu": "LQR", "inputs": [(f"x[{i}]", f"x[{i}]") for i in range(1, 11)],
-            "parameters": {"q_disp": 1.0, "r_u": 1e-6}, "linear": DL.LinearLaw("lqr", (1.0, 1e-6)), "bounded": False}
+        return {
+            "fmu": "VelocityFeedback",
+            "inputs": [("h_dot", "h_dot"), ("alpha_dot", "alpha_dot")],
+            "parameters": {"g_h": 6.0, "g_alpha": 6.0},
+            "linear": DL.LinearLaw("vf", (6.0, 6.0)),
+            "bounded": False,
+        }
+    return {
+        "fmu": "LQR",
+        "inputs": [(f"x[{i}]", f"x[{i}]") for i in range(1, 11)],
+        "parameters": {"q_disp": 1.0, "r_u": 1e-6},
+        "linear": DL.LinearLaw("lqr", (1.0, 1e-6)),
+        "bounded": False,
+    }
 
 
-@pytest.mark.parametrize("law_name, setup, k", [
-    ("LQR", R.Setup(200.0, 1), 1.2),
-    ("velocity feedback", R.Setup(50.0, 2, 25.0), 1.0),
-])
+@pytest.mark.parametrize(
+    "law_name, setup, k",
+    [
+        ("LQR", R.Setup(200.0, 1), 1.2),
+        ("velocity feedback", R.Setup(50.0, 2, 25.0), 1.0),
+    ],
+)
 def test_cosimulation_is_the_sampled_data_loop(dist, law_name, setup, k):
     t, X, h_0 = _states_at_samples(law_name, setup, k, 0.6, dist)
     p = dict(P0, V=k * V_F, h_0=h_0)
     lin = _law(law_name)["linear"]
-    M = DL.loop_matrix(p, lin.gain(p, V_F), setup.T, setup.delay, setup.servo,
-                       R.MASTER_STEP if setup.servo else None)
+    M = DL.loop_matrix(p, lin.gain(p, V_F), setup.T, setup.delay, setup.servo, R.MASTER_STEP if setup.servo else None)
     w = np.zeros(M.shape[0])
-    w[:DL.N_AERO] = model.initial_state(p)[:DL.N_AERO]
+    w[: DL.N_AERO] = model.initial_state(p)[: DL.N_AERO]
     want = []
     for _ in t:
         want.append(w[:6].copy())
@@ -148,9 +162,19 @@ def test_cosimulated_verdict_matches_the_eigenvalues(dist):
     spec = {law_name: _law(law_name)}
     (f,) = R.search([(law_name, setup)], spec, V_F, [k_s, k_u], 0, 10.0, dist, 1)
     assert f["stable_up_to"] == k_s and f["first_unstable"] == k_u
-    (a,) = St.agreement(spec, V_F, [(law_name, setup)], [f],
-                        {law_name: {"points": {setup.label(): {"at_criterion": DL.boundary(
-                            lin, V_F, setup.T, setup.delay, target=STABLE_RATE)}}}})
+    (a,) = St.agreement(
+        spec,
+        V_F,
+        [(law_name, setup)],
+        [f],
+        {
+            law_name: {
+                "points": {
+                    setup.label(): {"at_criterion": DL.boundary(lin, V_F, setup.T, setup.delay, target=STABLE_RATE)}
+                }
+            }
+        },
+    )
     assert a["agrees"], a
     for r in f["runs"]:
         assert r["sigma_alpha"] == pytest.approx(r["eigen_rate"], abs=St.AGREE_TOL)
@@ -179,6 +203,7 @@ def test_section_builds_and_renders(native_dist, tmp_path, monkeypatch):
     from wingflap.report import render, section_digital
     from wingflap.report.context import Context
     from wingflap.results.run import write_json
+
     folder = native_dist(["WingFlap", "VelocityFeedback", "LQR", "MBB", "FuzzyPD", "Actuator"])
     tiny = St.Grids((100.0, 1000.0), (25.0,), (1000.0,), (0,), ((1000.0, 0, 25.0),), (0.9, 1.0, 1.05), 1, 11)
     monkeypatch.setattr(St, "grids", lambda quick: tiny)
@@ -199,11 +224,13 @@ def test_section_builds_and_renders(native_dist, tmp_path, monkeypatch):
 
 # ------------------------------------------------------------------ the bisected thresholds, recomputed
 
+
 def _independent_rho(k: float, f_s: float, delay: int) -> float:
     """Spectral radius of the LQR's sampled-data loop at k V_F, f_s Hz, `delay` samples, built
     here from scipy.signal.cont2discrete (zero-order hold) and numpy's eigenvalues, not from the
     report's digital_linear: x_(j+1) = Ad x_j + Bd u_(j-d), u_j = -K x_j."""
     import scipy.signal
+
     p = dict(P0, V=k * V_F)
     ss = model.state_space(p)
     A, B = ss.A[:8, :8], ss.B[:8, :1]
@@ -212,14 +239,19 @@ def _independent_rho(k: float, f_s: float, delay: int) -> float:
     if delay == 0:
         M = Ad - Bd @ K[None, :]
     else:
-        M = np.block([[Ad, np.zeros((8, delay - 1)), Bd],
-                      [-K[None, :], np.zeros((1, delay))],
-                      [np.zeros((delay - 1, 8)), np.eye(delay - 1), np.zeros((delay - 1, 1))]])
+        M = np.block(
+            [
+                [Ad, np.zeros((8, delay - 1)), Bd],
+                [-K[None, :], np.zeros((1, delay))],
+                [np.zeros((delay - 1, 8)), np.eye(delay - 1), np.zeros((delay - 1, 1))],
+            ]
+        )
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
 def _root(k, delay, a, b):
     import scipy.optimize
+
     return scipy.optimize.brentq(lambda f: _independent_rho(k, f, delay) - 1.0, a, b, xtol=1e-6)
 
 
@@ -233,7 +265,7 @@ def test_lqr_keep_threshold_is_the_independent_loops():
     with DL.one_blas_thread():
         t = TH.rate_thresholds(LQR_LIN, V_F, None, 1, St.KEEP, 41)
     assert t["keep_V"] == pytest.approx(2.35, abs=1e-12)
-    (a, b), = t["keeps"]
+    ((a, b),) = t["keeps"]
     assert b == 1000.0
     f_star = _root(2.35, 1, 240.0, 290.0)
     print(f"LQR, delay 1: keeps 90 % from {a:.4f} Hz (bisected), independent {f_star:.4f} Hz")

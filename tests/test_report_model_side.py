@@ -1,13 +1,14 @@
 """The report's model-side numbers (wingflap.report.linear, .runs, .studies) against
 independent results: closed forms, wingflap.physics.flutter, scipy's eigenvalues of the
 sampled loop, the statics of a spring."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from wingflap.physics import control, flutter, model
 from wingflap import units as U
+from wingflap.physics import control, flutter, model
 from wingflap.report import linear, runs, studies
 
 P0 = model.parameters(zeta_beta=linear.PLANT_ZETA_BETA)
@@ -40,6 +41,7 @@ def test_the_sampled_rate_is_the_log_of_the_discrete_eigenvalue():
     # closed_loop_rate(sampled_h) against scipy.linalg.expm of the closed loop's
     # zero-order-hold discretisation written out here
     import scipy.linalg
+
     p = dict(P0, V=V_F)
     K = control.lqr_design(P0, V=V_F).K_state[:8]
     pl = model.state_space(p)
@@ -78,11 +80,11 @@ def test_mbb_band_gain_is_the_riccati_gain_times_u_max_over_delta():
     K = control.lqr_design(P0, V=V_F).K_state
     assert law.kind == "MBB" and law.bound == 1.0
     assert np.allclose(law.K, 10.0 * K, rtol=1e-12, atol=0)
-    mbb.parameters["mode"] = 1                               # a dead zone has no linear band
+    mbb.parameters["mode"] = 1  # a dead zone has no linear band
     assert linear.law_of(v).K is None
 
 
 def test_rate_agreement_tolerance():
     assert runs.rates_agree(-1.0, -1.05) is True
-    assert runs.rates_agree(-0.438, -1.148) is False          # the old Fig. 6 run
+    assert runs.rates_agree(-0.438, -1.148) is False  # the old Fig. 6 run
     assert runs.rates_agree(None, -1.0) is None and runs.rates_agree(-1.0, None) is None

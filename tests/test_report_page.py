@@ -1,6 +1,7 @@
 """The report's quotes (package data, checked against the paper) and its rendering
 (Jinja2 templates, math as offline SVG): no raw LaTeX or tags on the page, no
 repeated titles, whole quotes, unique ids."""
+
 from __future__ import annotations
 
 import os
@@ -13,8 +14,10 @@ from wingflap.report import doc, paper, render
 from wingflap.report.figures import BY_NUMBER, FIGURES
 
 # the project's copy of the paper, beside the checkout (../shared/seed/), or WINGFLAP_PAPER
-PAPER = Path(os.environ.get("WINGFLAP_PAPER")
-             or Path(__file__).resolve().parents[2] / "shared" / "seed" / "000_6b60f48315a6a14a.txt")
+PAPER = Path(
+    os.environ.get("WINGFLAP_PAPER")
+    or Path(__file__).resolve().parents[2] / "shared" / "seed" / "000_6b60f48315a6a14a.txt"
+)
 
 
 @pytest.mark.skipif(not PAPER.exists(), reason=f"no {PAPER} (the paper's text; set WINGFLAP_PAPER to its path)")
@@ -30,6 +33,7 @@ def test_a_quote_missing_from_the_paper_is_named(tmp_path):
     with pytest.raises(paper.QuoteError, match="cannot read the paper"):
         paper.check_against(tmp_path / "missing.txt")
     from wingflap.cli import report as report_cli
+
     assert report_cli.main(["--paper", str(f), "--out", str(tmp_path / "r")]) == 1
 
 
@@ -53,10 +57,12 @@ def test_display_removes_tags_and_stray_spaces_but_keeps_the_words():
     assert r"$\mathrm{sc}_{1}$" in d and "$10^{7}$" in d
     cap = paper.display(paper.load().figures[2].caption_body())
     assert not cap.startswith("Fig.") and "$(t_p = 10 \\text{ s})$" in cap
+
     # only whitespace changed, and the HTML sub/superscripts
     def norm(s):
         s = re.sub(r"\\mathrm\{(\w+)\}_\{", r"\1", s)
         return re.sub(r"[\s${}^]|<su[bp]>|</su[bp]>", "", s)
+
     for fig in paper.load().figures.values():
         for q in fig.passages:
             assert norm(paper.display(q.text())) == norm(q.text())
@@ -68,7 +74,7 @@ def test_inline_html_escapes_text_and_draws_math_offline():
     assert "a &lt; b &amp; <strong>c</strong>" in out and "<code>x&lt;y&gt;</code>" in out
     assert "<svg" in out and "$" not in re.sub(r'aria-label="[^"]*"', "", out)
     assert "V<sub>F</sub>" in out
-    assert "<metadata" not in out and "<style" not in out and "http://" in out   # only the SVG namespaces
+    assert "<metadata" not in out and "<style" not in out and "http://" in out  # only the SVG namespaces
 
 
 def test_two_formulas_on_one_page_have_distinct_ids():
@@ -79,13 +85,24 @@ def test_two_formulas_on_one_page_have_distinct_ids():
 
 
 def test_a_page_renders_to_markdown_and_html():
-    s = doc.Section("one", "First section", [doc.p("See [below](#two)."), doc.h("A figure", "fig1"),
-                    doc.panel([doc.figure("a.png", "Figure 1. A plot.", "a plot")],
-                              [doc.quote(r"the caption $V_f > V_F$", "caption"),
-                               doc.checks([{"statement": "it holds", "status": "holds", "evidence": "1 < 2",
-                                            "why": ""}]),
-                               doc.verdict("reproduced")]),
-                    doc.table(["a | b", "c"], [["1", "2"]])], number=1)
+    s = doc.Section(
+        "one",
+        "First section",
+        [
+            doc.p("See [below](#two)."),
+            doc.h("A figure", "fig1"),
+            doc.panel(
+                [doc.figure("a.png", "Figure 1. A plot.", "a plot")],
+                [
+                    doc.quote(r"the caption $V_f > V_F$", "caption"),
+                    doc.checks([{"statement": "it holds", "status": "holds", "evidence": "1 < 2", "why": ""}]),
+                    doc.verdict("reproduced"),
+                ],
+            ),
+            doc.table(["a | b", "c"], [["1", "2"]]),
+        ],
+        number=1,
+    )
     t = doc.Section("two", "Second", [doc.p("end")], number=2)
     page = {"title": "T", "subtitle": "s", "intro": [doc.p("intro")], "sections": [s, t]}
     md = render.render("md", page)

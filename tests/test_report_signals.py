@@ -1,5 +1,6 @@
 """wingflap.report.signals: the time-series measures against exact signals
 (damped sines with known exponents, ramps, offsets, saturated commands)."""
+
 from __future__ import annotations
 
 import math
@@ -49,9 +50,9 @@ def test_a_fit_across_a_second_excitation_is_wrong_and_the_fit_end_avoids_it():
 
 
 def test_fit_end_of_every_load_kind():
-    assert signals.fit_end(1, 10.0, 2.0, 0.0, 30.0) == 20.0        # N-wave: its jump at r t_p
-    assert signals.fit_end(1, 10.0, 1.5, 1.0, 12.0) == 12.0        # the run ends first
-    for kind in (0, 2, 3, 4):                                     # none, step, gusts
+    assert signals.fit_end(1, 10.0, 2.0, 0.0, 30.0) == 20.0  # N-wave: its jump at r t_p
+    assert signals.fit_end(1, 10.0, 1.5, 1.0, 12.0) == 12.0  # the run ends first
+    for kind in (0, 2, 3, 4):  # none, step, gusts
         assert signals.fit_end(kind, 10.0, 1.0, 0.0, 5.0) == 5.0
 
 
@@ -63,7 +64,7 @@ def test_stability_criterion_and_settling_time():
     t, x = _damped(+0.2)
     assert signals.is_stable(t, x)[0] is False
     assert signals.settling_time(t, x) is None
-    t, x = _damped(0.0)       # neutral: not stable
+    t, x = _damped(0.0)  # neutral: not stable
     assert signals.is_stable(t, x)[0] is False
 
 

@@ -2,6 +2,7 @@
 
 Oracle: the same sweep run without interruption into another folder; the stored
 runs of the first attempt are not run again (counted), and a changed scenario is refused."""
+
 from __future__ import annotations
 
 import os
@@ -12,8 +13,9 @@ import pytest
 
 pytest.importorskip("pyarrow")
 
-import wingflap  # noqa: E402
 from sweep_text import text  # noqa: E402
+
+import wingflap  # noqa: E402
 from wingflap.cosim import master, outputs, sweep  # noqa: E402
 from wingflap.cosim import scenario as S  # noqa: E402
 
@@ -52,6 +54,7 @@ def test_resume_after_ctrl_c_equals_an_uninterrupted_sweep(tmp_path, dist, monke
         if calls["n"] == 6:
             raise KeyboardInterrupt
         return real_row(*a, **k)
+
     monkeypatch.setattr(outputs, "store_row", stop_at_5)
     with pytest.raises(sweep.Interrupted) as e:
         sweep.run_all(sc, out, workers=1, plot=False)
@@ -64,7 +67,7 @@ def test_resume_after_ctrl_c_equals_an_uninterrupted_sweep(tmp_path, dist, monke
     real_run = master.run
     monkeypatch.setattr(master, "run", lambda v, **k: (ran.append(v.label), real_run(v, **k))[1])
     summary = sweep.run_all(sc, out, workers=1, plot=False, resume=True)
-    assert len(ran) == 7 and summary.n_runs == 12          # the 5 stored runs were not run again
+    assert len(ran) == 7 and summary.n_runs == 12  # the 5 stored runs were not run again
     assert not kept.exists()
     _same_store(out, whole)
 
@@ -73,6 +76,7 @@ def test_resume_after_the_client_was_killed(tmp_path, dist):
     """A client killed outright (SIGKILL) leaves its staging folder; --resume takes it."""
     import subprocess
     import sys
+
     sc_file = tmp_path / "s.toml"
     sc_file.write_text(text().replace("stop = 0.1", "stop = 1.0"))
     out = tmp_path / "store_test"
@@ -115,6 +119,7 @@ def test_a_changed_scenario_is_refused(tmp_path, dist, monkeypatch):
         if calls["n"] == 4:
             raise KeyboardInterrupt
         return real_row(*a, **k)
+
     monkeypatch.setattr(outputs, "store_row", stop_at_3)
     with pytest.raises(sweep.Interrupted):
         sweep.run_all(sc, out, workers=1, plot=False)
@@ -122,16 +127,18 @@ def test_a_changed_scenario_is_refused(tmp_path, dist, monkeypatch):
     changed = _load(tmp_path, dist, text().replace("g_h = 15.0", "g_h = 16.0"))
     with pytest.raises(S.ScenarioError, match=r"--resume: .*different scenario or FMUs"):
         sweep.run_all(changed, out, workers=1, plot=False, resume=True)
-    assert (tmp_path / "store_test.incomplete").is_dir()      # kept, for the right scenario
+    assert (tmp_path / "store_test.incomplete").is_dir()  # kept, for the right scenario
 
 
 def test_cli_resume(tmp_path, dist, capsys):
     from wingflap.cli import run as run_cli
+
     p = tmp_path / "s.toml"
     p.write_text(text())
     out = tmp_path / "o"
-    assert run_cli.main([str(p), "--out", str(out), "--dist", str(dist), "--workers", "1", "--no-plot",
-                         "--resume"]) == 0
+    assert (
+        run_cli.main([str(p), "--out", str(out), "--dist", str(dist), "--workers", "1", "--no-plot", "--resume"]) == 0
+    )
     printed = capsys.readouterr().out
     assert "12 run(s)" in printed and "... and" not in printed.splitlines()[1]
 
@@ -141,21 +148,26 @@ def test_a_lost_dask_worker_is_retried_without_duplicates(tmp_path, dist, monkey
     sc = _load(tmp_path, dist, text().replace("stop = 0.1", "stop = 4.0"))
     whole = tmp_path / "whole"
     sweep.run_all(sc, whole, workers=1, plot=False)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         pids = list(client.run(os.getpid).values())
         real_row = outputs.store_row
         killed = []
 
         def kill_one(*a, **k):
             if not killed:
-                os.kill(pids[0], signal.SIGKILL)      # a worker dies with its batch
+                os.kill(pids[0], signal.SIGKILL)  # a worker dies with its batch
                 killed.append(pids[0])
             return real_row(*a, **k)
+
         monkeypatch.setattr(outputs, "store_row", kill_one)
         out = tmp_path / "dask"
         summary = sweep.run_all(sc, out, scheduler=client, plot=False)
     assert killed and summary.n_runs == 12
     s, _ = wingflap.load_results(out, histories=None)
-    assert list(s.index) == list(range(12))                 # every run once
+    assert list(s.index) == list(range(12))  # every run once
     _same_store(out, whole)

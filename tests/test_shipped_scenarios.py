@@ -1,16 +1,16 @@
 """Every shipped scenario (one per paper figure) loads and runs (short --stop), and a few
 carry the behaviour their figure shows (growth above V_F, who stabilises what)."""
+
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from wingflap.cli import run as run_cli
-from wingflap.cosim import sweep
 from wingflap.cosim import scenario as S
+from wingflap.cosim import sweep
 from wingflap.paths import SCENARIOS
 
 FILES = sorted(SCENARIOS.glob("*.toml"))
@@ -30,8 +30,9 @@ def test_shipped_scenario_runs(path, dist, tmp_path):
     rc = run_cli.main([str(path), "--stop", stop, "--out", str(out), "--dist", str(dist), "--workers", workers])
     assert rc == 0
     sc = S.load(path, dist=dist, stop=float(stop))
-    if sweep.uses_store(sc):       # a study: the Parquet store, one summary row per run, and its map
+    if sweep.uses_store(sc):  # a study: the Parquet store, one summary row per run, and its map
         import wingflap
+
         rows, _ = wingflap.load_results(out, histories=None)
         assert len(rows) == len(sc.variants()) and (out / f"{sc.name}_map.png").exists()
         return
@@ -41,7 +42,7 @@ def test_shipped_scenario_runs(path, dist, tmp_path):
         assert Path(run["files"]["csv"]).exists()
     if len(sc.variants()) > 1:
         assert (out / f"{sc.name}.png").exists()
-    if sc.V_F is not None:       # every speed is a fraction of our computed V_F
+    if sc.V_F is not None:  # every speed is a fraction of our computed V_F
         assert 120 < sc.V_F < 140
 
 
@@ -58,7 +59,7 @@ def test_fig03_open_loop_above_flutter_grows(dist):
 
 def test_fig12_mbb_stabilises_where_flc_does_not(dist):
     m = _peaks("fig12_mbb_vs_flc.toml", dist, 3.0, "plant.alpha")
-    assert m["FLC"]["tail_ratio"] > 0.99           # still growing at the end
+    assert m["FLC"]["tail_ratio"] > 0.99  # still growing at the end
     assert m["MBB"]["tail_ratio"] < 0.5
     assert m["MBB"]["peak"] < m["FLC"]["peak"]
 

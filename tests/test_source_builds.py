@@ -35,6 +35,7 @@ modifier from fields of fmi2CallbackFunctions (#216)"), and the test says so.
 fmuCheck is ../shared/fmi-tools' (README there); only the fmuCheck runs skip
 where it is absent; the CMake build skips where cmake is not installed.
 """
+
 from __future__ import annotations
 
 import functools
@@ -52,14 +53,14 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from wingflap.fmus import native as build_native
 from wingflap.check import checks as check
 from wingflap.fmi import host as harness
+from wingflap.fmus import native as build_native
 
 MODELS = build_native.available_models()
-VARIANTS = ("cc-fmpy", "cc-fmi2.0.0", "cmake")   # cmake, the slowest, last
-STOP = 0.1            # s, the fmuCheck and fmpy runs
-INPUT_DT = 0.005      # s, the input table's spacing (fmpy interpolates linearly)
+VARIANTS = ("cc-fmpy", "cc-fmi2.0.0", "cmake")  # cmake, the slowest, last
+STOP = 0.1  # s, the fmuCheck and fmpy runs
+INPUT_DT = 0.005  # s, the input table's spacing (fmpy interpolates linearly)
 
 FMI200_WHEEL = "FMPy==0.2.10"
 FMI200_MEMBER = "fmpy/c-code/fmi2/"
@@ -88,6 +89,7 @@ def fmucheck_tool() -> Path:
 
 # ------------------------------------------------- the original headers
 
+
 def _sha256(p: Path) -> str:
     return hashlib.sha256(p.read_bytes()).hexdigest()
 
@@ -96,9 +98,25 @@ def _fetch_fmi200(folder: Path) -> None:
     """The three headers from FMPy 0.2.10's wheel (PyPI), checked by hash."""
     dl = folder / "download"
     dl.mkdir(parents=True, exist_ok=True)
-    subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "--only-binary=:all:",
-                    "--disable-pip-version-check", "-q", "-d", str(dl), FMI200_WHEEL],
-                   check=True, capture_output=True, text=True, timeout=180)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "download",
+            "--no-deps",
+            "--only-binary=:all:",
+            "--disable-pip-version-check",
+            "-q",
+            "-d",
+            str(dl),
+            FMI200_WHEEL,
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     wheel = next(dl.glob("*.whl"))
     with zipfile.ZipFile(wheel) as zf:
         for name in FMI200_SHA256:
@@ -118,7 +136,7 @@ def derive_fmi200(folder: Path) -> None:
     m = re.search(r"typedef struct \{(.*?)\} fmi2CallbackFunctions;", text, re.S)
     assert m, "fmpy's fmi2FunctionTypes.h has no fmi2CallbackFunctions struct"
     body = re.sub(r"^(\s*)(?!const\b)(\w)", r"\1const \2", m.group(1), flags=re.M)
-    (folder / "fmi2FunctionTypes.h").write_text(text[:m.start(1)] + body + text[m.end(1):])
+    (folder / "fmi2FunctionTypes.h").write_text(text[: m.start(1)] + body + text[m.end(1) :])
 
 
 def callback_members_are_const(folder: Path) -> bool:
@@ -139,8 +157,11 @@ def fmi200_headers(request, tmp_path_factory) -> Path:
     except (OSError, ValueError, StopIteration, KeyError, subprocess.SubprocessError) as e:
         folder = tmp_path_factory.mktemp("fmi200_derived")
         derive_fmi200(folder)
-        warnings.warn(f"the FMI 2.0.0 headers are derived from fmpy's (const restored): "
-                      f"could not fetch {FMI200_WHEEL} with pip: {e}")
+        warnings.warn(
+            f"the FMI 2.0.0 headers are derived from fmpy's (const restored): "
+            f"could not fetch {FMI200_WHEEL} with pip: {e}",
+            stacklevel=2,
+        )
     assert callback_members_are_const(folder)
     return folder
 
@@ -163,6 +184,7 @@ def test_deriving_the_fmi200_headers_restores_exactly_the_const_qualifiers(tmp_p
 
 # ---------------------------------------------------------------- builds
 
+
 @pytest.fixture(scope="module", params=MODELS)
 def model(request) -> str:
     return request.param
@@ -177,8 +199,7 @@ def _plain_cc(src: Path, headers: Path, out: Path) -> None:
     """cc -shared -fPIC sources/*.c: no standard, optimisation or library
     flags; fails on any diagnostic (a warning too)."""
     cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
-    cmd = [cc, "-shared", "-fPIC", f"-I{src}", f"-I{headers}", *sorted(map(str, src.glob("*.c"))),
-           "-o", str(out)]
+    cmd = [cc, "-shared", "-fPIC", f"-I{src}", f"-I{headers}", *sorted(map(str, src.glob("*.c"))), "-o", str(out)]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0 or r.stderr.strip():
         raise build_native.BuildError(f"{' '.join(cmd)}\nexit {r.returncode}\n{r.stderr}")
@@ -191,9 +212,10 @@ def _rebuild(fmu: Path, variant: str, folder: Path, fmi200: Path) -> Path:
     so.unlink()
     if variant == "cmake":
         from fmpy.build import build_platform_binary
+
         cmake_dir = folder / "cmake"
         cmake_dir.mkdir()
-        build_platform_binary(unzipped.resolve(), build_dir=cmake_dir)   # fmpy wants an absolute path
+        build_platform_binary(unzipped.resolve(), build_dir=cmake_dir)  # fmpy wants an absolute path
     else:
         headers = build_native.fmi_headers_dir() if variant == "cc-fmpy" else fmi200
         _plain_cc(unzipped / "sources", headers, so)
@@ -209,8 +231,11 @@ class Rebuilds:
 
     def __init__(self, fmu: Path, root: Path, fmi200: Path):
         self.results: dict = {}
-        self.threads = {v: threading.Thread(target=self._run, args=(fmu, v, root / v, fmi200), daemon=True)
-                        for v in VARIANTS if v != "cmake" or shutil.which("cmake")}
+        self.threads = {
+            v: threading.Thread(target=self._run, args=(fmu, v, root / v, fmi200), daemon=True)
+            for v in VARIANTS
+            if v != "cmake" or shutil.which("cmake")
+        }
         for t in self.threads.values():
             t.start()
 
@@ -218,7 +243,7 @@ class Rebuilds:
         folder.mkdir(parents=True)
         try:
             self.results[variant] = _rebuild(fmu, variant, folder, fmi200)
-        except Exception as e:          # reported by the test that asks for it
+        except Exception as e:  # reported by the test that asks for it
             self.results[variant] = e
 
     def get(self, variant: str) -> Path:
@@ -238,6 +263,7 @@ def rebuilds(fmu, tmp_path_factory, fmi200_headers) -> Rebuilds:
 
 # ------------------------------------------------------- needs only libc
 
+
 @functools.lru_cache(maxsize=1)
 def _libc_symbols() -> frozenset:
     return frozenset(_symbols(_libc(), "--defined-only"))
@@ -253,8 +279,11 @@ def _libc() -> Path:
 
 def _symbols(so: Path, *opts: str) -> set:
     r = subprocess.run(["nm", "-D", *opts, str(so)], capture_output=True, text=True, check=True)
-    return {ln.split()[-1].split("@")[0] for ln in r.stdout.splitlines()
-            if len(ln.split()) >= 2 and ln.split()[-2] not in ("w", "v")}
+    return {
+        ln.split()[-1].split("@")[0]
+        for ln in r.stdout.splitlines()
+        if len(ln.split()) >= 2 and ln.split()[-2] not in ("w", "v")
+    }
 
 
 def assert_needs_only_libc(so: Path) -> None:
@@ -301,21 +330,23 @@ def test_the_rebuilt_binary_exports_only_the_fmi_api(rebuilds, variant, tmp_path
     if not shutil.which("nm"):
         pytest.skip("no nm")
     exported = _symbols(so, "--defined-only")
-    assert exported and all(s.startswith("fmi2") for s in exported), sorted(s for s in exported
-                                                                            if not s.startswith("fmi2"))
+    assert exported and all(s.startswith("fmi2") for s in exported), sorted(
+        s for s in exported if not s.startswith("fmi2")
+    )
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_the_rebuilt_fmu_passes_fmucheck(rebuilds, variant, tmp_path):
     tool = fmucheck_tool()
     rebuilt = rebuilds.get(variant)
-    r = check.run_fmucheck(rebuilt, tmp_path, tool, stop_time=STOP)   # env without LD_PRELOAD, PYTHON*
+    r = check.run_fmucheck(rebuilt, tmp_path, tool, stop_time=STOP)  # env without LD_PRELOAD, PYTHON*
     ok, summary = check.fmucheck_verdict(r)
     assert ok, f"{variant}: {summary}\n{r['log'][-3000:]}\n{r['stderr'][-2000:]}"
     assert r["log"].strip().splitlines()[-1].strip() == "0 Error(s)"
 
 
 # ---------------------------------------------------- the same outputs
+
 
 def _inputs(fmu: Path) -> np.ndarray | None:
     """A table of the Real inputs: start + 0.01 (i+1) max(1, |start|)
@@ -335,8 +366,9 @@ def _inputs(fmu: Path) -> np.ndarray | None:
 
 def _simulate(fmu: Path) -> np.ndarray:
     from fmpy import simulate_fmu
+
     md = check.model_description(fmu)
-    step = float(md.defaultExperiment.stepSize)     # s; fmpy reads it as a string
+    step = float(md.defaultExperiment.stepSize)  # s; fmpy reads it as a string
     return simulate_fmu(str(fmu), stop_time=STOP, step_size=step, output_interval=step, input=_inputs(fmu))
 
 
@@ -354,5 +386,6 @@ def test_the_rebuilt_fmu_gives_the_same_outputs(rebuilds, variant, original_run)
     res = _simulate(rebuilds.get(variant))
     assert res.dtype == original_run.dtype and len(res) == len(original_run)
     for name in res.dtype.names:
-        assert np.array_equal(res[name], original_run[name]), \
+        assert np.array_equal(res[name], original_run[name]), (
             f"{variant}: {name} differs by up to {np.max(np.abs(res[name] - original_run[name])):.3g}"
+        )

@@ -31,6 +31,7 @@ ecos ignores osp:StepSizeHint: a multi-rate archive is run in libcosim only.
 
 Builds only the native FMUs it runs (WingFlap, VelocityFeedback, Disturbance, LQR).
 """
+
 from __future__ import annotations
 
 import textwrap
@@ -49,12 +50,11 @@ from wingflap.physics import flutter, model
 from wingflap.ssp import export as ssp
 
 STEP = 1e-3
-STOP = 2.0          # s: a blast of 0.05 s, then two seconds of response
-ROUND_OFF = 1e-10   # relative to each signal's peak (see the module docstring)
-STATE_TOL = 1e-12   # the states (h, alpha, beta, x[k]) in libcosim and ecos, same measure
+STOP = 2.0  # s: a blast of 0.05 s, then two seconds of response
+ROUND_OFF = 1e-10  # relative to each signal's peak (see the module docstring)
+STATE_TOL = 1e-12  # the states (h, alpha, beta, x[k]) in libcosim and ecos, same measure
 STATES = {"plant.h", "plant.alpha", "plant.beta"} | {f"plant.x[{k}]" for k in range(1, 11)}
-RECORD = ["plant.h", "plant.alpha", "plant.beta", "plant.u", "plant.f_b", "plant.L", "plant.M",
-          "plant.T", "plant.x[7]"]
+RECORD = ["plant.h", "plant.alpha", "plant.beta", "plant.u", "plant.f_b", "plant.L", "plant.M", "plant.T", "plant.x[7]"]
 
 NS = {"ssd": ssp.SSD_NS, "ssc": ssp.SSC_NS, "ssv": ssp.SSV_NS, "osp": ssp.OSP_NS}
 
@@ -68,22 +68,40 @@ def dist(native_dist):
 
 
 BLAST = ('parameters = { kind = 1, P_m = "1 lbf/ft", t_p = 0.05, r = 1.0 }', "f_b")
-GUST = ('parameters = { kind = 4, w_0 = "1 ft/s", L_g = "25 ft" }', "w_G")   # 1-cos gust
+GUST = ('parameters = { kind = 4, w_0 = "1 ft/s", L_g = "25 ft" }', "w_G")  # 1-cos gust
 
 
-def scenario_text(controlled: bool, algorithm: str = "gauss-seidel", speed: str = "1.02 V_F",
-                  stop: float = STOP, step: float = STEP, load=BLAST, plant: str = "") -> str:
+def scenario_text(
+    controlled: bool,
+    algorithm: str = "gauss-seidel",
+    speed: str = "1.02 V_F",
+    stop: float = STOP,
+    step: float = STEP,
+    load=BLAST,
+    plant: str = "",
+) -> str:
     """Plant + a load (+ LQR), no input derivatives (SSP cannot carry them)."""
     record = RECORD + ["plant.w_G"] + (["ctrl.u"] if controlled else [])
     load_parameters, load_output = load
     lines = [
         'name = "ssp_check"',
         f"record = {record!r}".replace("'", '"'),
-        "[master]", f"stop = {stop!r}", f"step = {step!r}", f'algorithm = "{algorithm}"',
-        "[parameters]", f'V = "{speed}"', "zeta_beta = 0.02",
-        "[fmu.plant]", 'fmu = "WingFlap"', plant,
-        "[fmu.load]", 'fmu = "Disturbance"', load_parameters,
-        "[[connection]]", f'from = "load.{load_output}"', f'to = "plant.{load_output}"',
+        "[master]",
+        f"stop = {stop!r}",
+        f"step = {step!r}",
+        f'algorithm = "{algorithm}"',
+        "[parameters]",
+        f'V = "{speed}"',
+        "zeta_beta = 0.02",
+        "[fmu.plant]",
+        'fmu = "WingFlap"',
+        plant,
+        "[fmu.load]",
+        'fmu = "Disturbance"',
+        load_parameters,
+        "[[connection]]",
+        f'from = "load.{load_output}"',
+        f'to = "plant.{load_output}"',
     ]
     if controlled:
         lines += ["[fmu.ctrl]", 'fmu = "LQR"', "parameters = { q_disp = 1.0, r_u = 1e-6 }"]
@@ -96,7 +114,7 @@ def scenario_text(controlled: bool, algorithm: str = "gauss-seidel", speed: str 
 def load(tmp_path: Path, dist: Path, name: str, **kw) -> scenario.Scenario:
     path = tmp_path / f"{name}.toml"
     path.write_text(scenario_text(**kw))
-    return scenario.load(path, dist=dist)   # the module's `dist` fixture built them
+    return scenario.load(path, dist=dist)  # the module's `dist` fixture built them
 
 
 def ecospy_or_skip():
@@ -108,7 +126,7 @@ def ecospy_or_skip():
 
 
 def export(sc: scenario.Scenario, tmp_path: Path, name: str) -> Path:
-    with warnings.catch_warnings():     # the notes (Gauss-Seidel, ...) are tested below
+    with warnings.catch_warnings():  # the notes (Gauss-Seidel, ...) are tested below
         warnings.simplefilter("ignore", ssp.SspNote)
         return ssp.export_ssp(sc, tmp_path / f"{name}.ssp")
 
@@ -174,8 +192,7 @@ def relative_errors(res, got) -> dict:
     out = {}
     for j, name in enumerate(res.names):
         peak = np.max(np.abs(res.data[:, j]))
-        out[name] = np.max(np.abs(res.data[:, j] - got[:, 1 + j])) / peak if peak else \
-            np.max(np.abs(got[:, 1 + j]))
+        out[name] = np.max(np.abs(res.data[:, j] - got[:, 1 + j])) / peak if peak else np.max(np.abs(got[:, 1 + j]))
     return out
 
 
@@ -186,12 +203,16 @@ def closed_loop(tmp_path_factory, dist):
     return sc, *both(sc, tmp, "closed_jacobi")
 
 
-@pytest.mark.parametrize("load_, plant_, default_load, default_plant", [
-    # an Integer plant parameter away from its default (0: f_b on the plunge equation only)
-    (BLAST, "parameters = { f_b_distribution = 1 }", BLAST, ""),
-    # an Integer load parameter away from its default (kind = 1, a pulse)
-    (GUST, "", ('parameters = { w_0 = "1 ft/s", L_g = "25 ft" }', "w_G"), ""),
-], ids=["blast-uniform-pressure", "graded-gust"])
+@pytest.mark.parametrize(
+    "load_, plant_, default_load, default_plant",
+    [
+        # an Integer plant parameter away from its default (0: f_b on the plunge equation only)
+        (BLAST, "parameters = { f_b_distribution = 1 }", BLAST, ""),
+        # an Integer load parameter away from its default (kind = 1, a pulse)
+        (GUST, "", ('parameters = { w_0 = "1 ft/s", L_g = "25 ft" }', "w_G"), ""),
+    ],
+    ids=["blast-uniform-pressure", "graded-gust"],
+)
 def test_open_loop_matches_master(tmp_path, dist, load_, plant_, default_load, default_plant):
     """Plant + Disturbance: no output feeds through, so the master's Gauss-Seidel
     order and libcosim's Jacobi exchange the same values; only round-off differs.
@@ -200,14 +221,17 @@ def test_open_loop_matches_master(tmp_path, dist, load_, plant_, default_load, d
     sc = load(tmp_path, dist, "open", controlled=False, speed="0.95 V_F", load=load_, plant=plant_)
     res, got = both(sc, tmp_path, "open")
     np.testing.assert_allclose(got[:, 0], res.time, rtol=0, atol=1e-12)
-    assert np.max(np.abs(res.data[:, res.names.index("plant.h")])) > 1e-6   # it moved
+    assert np.max(np.abs(res.data[:, res.names.index("plant.h")])) > 1e-6  # it moved
     errors = relative_errors(res, got)
     assert max(errors.values()) < ROUND_OFF, errors
-    ecos = in_ecos(sc, res, tmp_path, "open")              # the same archive in ecos
+    ecos = in_ecos(sc, res, tmp_path, "open")  # the same archive in ecos
     errors = ecos_errors(sc, res, ecos)
     assert max(errors.values()) < STATE_TOL, errors
-    other = master.run(load(tmp_path, dist, "open_defaults", controlled=False, speed="0.95 V_F",
-                            load=default_load, plant=default_plant))
+    other = master.run(
+        load(
+            tmp_path, dist, "open_defaults", controlled=False, speed="0.95 V_F", load=default_load, plant=default_plant
+        )
+    )
     j = other.names.index("plant.beta")
     beta = got[:, 1 + res.names.index("plant.beta")]
     assert np.max(np.abs(other.data[:, j] - beta)) > 1e-3 * np.max(np.abs(beta))
@@ -218,7 +242,7 @@ def test_closed_loop_lqr_matches_master_jacobi(closed_loop):
     assert got.shape == (len(res.time), 1 + len(res.names))
     np.testing.assert_allclose(got[:, 0], res.time, rtol=0, atol=1e-12)
     u = res.data[:, res.names.index("ctrl.u")]
-    assert np.max(np.abs(u)) > 0.1          # the controller acts (N.m/m)
+    assert np.max(np.abs(u)) > 0.1  # the controller acts (N.m/m)
     errors = relative_errors(res, got)
     assert max(errors.values()) < ROUND_OFF, errors
     assert max(e for n, e in errors.items() if n in STATES) < STATE_TOL, errors
@@ -249,7 +273,7 @@ def test_ecos_without_the_named_set_runs_defaults(closed_loop, tmp_path):
     archive = export(sc, tmp_path, "closed_ecos_unnamed")
     with pytest.raises(ssp.SspError, match="has no parameter set 'no_such_set' \\(has: 'initialValues'\\)"):
         ssp.run_ssp_ecos(archive, STEP, sc.stop, res.names, parameter_set="no_such_set")
-    sim = ecospy.EcosSimulation(ssp_path=str(archive), step_size=STEP)    # ecos by itself
+    sim = ecospy.EcosSimulation(ssp_path=str(archive), step_size=STEP)  # ecos by itself
     try:
         sim.init(0.0, "no_such_set")
         ia = res.names.index("plant.alpha")
@@ -257,7 +281,7 @@ def test_ecos_without_the_named_set_runs_defaults(closed_loop, tmp_path):
         for _ in range(len(res.time) - 1):
             sim.step(1)
             alpha.append(sim.get_real("plant::alpha"))
-        assert sim.get_real("load::P_m") == 100.0                   # the FMU's default, not 14.59
+        assert sim.get_real("load::P_m") == 100.0  # the FMU's default, not 14.59
     finally:
         sim.free()
     ours = res.data[:, ia]
@@ -287,8 +311,8 @@ def test_gauss_seidel_differs_by_order_of_the_step(tmp_path, dist):
         sc = load(tmp_path, dist, f"gs{step:g}", controlled=True, step=step, stop=1.0)
         res, got = both(sc, tmp_path, f"gs{step:g}")
         diffs.append(relative_errors(res, got)["plant.alpha"])
-    assert diffs[1] > 1e3 * ROUND_OFF                     # far above round-off
-    assert 1.6 < diffs[0] / diffs[1] < 2.4, diffs         # O(step)
+    assert diffs[1] > 1e3 * ROUND_OFF  # far above round-off
+    assert 1.6 < diffs[0] / diffs[1] < 2.4, diffs  # O(step)
 
 
 def test_archive_holds_the_resolved_parameters(closed_loop, tmp_path):
@@ -299,8 +323,7 @@ def test_archive_holds_the_resolved_parameters(closed_loop, tmp_path):
     with zipfile.ZipFile(archive) as z:
         names = set(z.namelist())
         root = etree.fromstring(z.read("SystemStructure.ssd"))
-    assert names == {"SystemStructure.ssd", "resources/WingFlap.fmu", "resources/Disturbance.fmu",
-                     "resources/LQR.fmu"}
+    assert names == {"SystemStructure.ssd", "resources/WingFlap.fmu", "resources/Disturbance.fmu", "resources/LQR.fmu"}
     assert root.tag == f"{{{ssp.SSD_NS}}}SystemStructureDescription" and root.get("version") == "1.0"
 
     def param(component, name):
@@ -310,12 +333,12 @@ def test_archive_holds_the_resolved_parameters(closed_loop, tmp_path):
         return etree.QName(value).localname, value.get("value")
 
     V_F = flutter.flutter_speed(dict(model.default_parameters(), zeta_beta=0.02))
-    for comp in ("plant", "ctrl"):                  # [parameters] V applies to both
+    for comp in ("plant", "ctrl"):  # [parameters] V applies to both
         kind, text = param(comp, "V")
         assert kind == "Real" and float(text) == pytest.approx(1.02 * V_F, rel=1e-12)
-    kind, text = param("load", "P_m")                                    # "1 lbf/ft"
+    kind, text = param("load", "P_m")  # "1 lbf/ft"
     assert kind == "Real" and float(text) == pytest.approx(4.4482216152605 / 0.3048, rel=1e-15)
-    for comp, inst in sc.fmus.items():          # exactly what the master sets: repr round-trips
+    for comp, inst in sc.fmus.items():  # exactly what the master sets: repr round-trips
         for name, value in inst.parameters.items():
             assert param(comp, name)[1] == (repr(float(value)) if isinstance(value, float) else str(value))
     assert param("load", "kind") == ("Integer", "1")
@@ -323,7 +346,8 @@ def test_archive_holds_the_resolved_parameters(closed_loop, tmp_path):
 
     # valid against the SSP 1.0 XML schema (the copy fmpy ships: fmpy/ssp/schema)
     from fmpy.ssp.ssd import read_ssd
-    parsed = read_ssd(str(archive), validate=True)          # raises on a schema violation
+
+    parsed = read_ssd(str(archive), validate=True)  # raises on a schema violation
     assert parsed.version == "1.0" and len(parsed.system.elements) == 3
 
     conns = root.findall(".//ssd:Connections/ssd:Connection", NS)
@@ -342,15 +366,26 @@ def test_failed_export_leaves_no_file(tmp_path, dist):
     target = tmp_path / "out.ssp"
     target.write_bytes(b"previous")
     system, _ = ssp.system_from_scenario(sc)
-    bad = ssp.System(system.name, system.components + (ssp.Component("ghost", tmp_path / "nope.fmu"),),
-                     system.connections, system.start, system.stop, system.step)
+    bad = ssp.System(
+        system.name,
+        system.components + (ssp.Component("ghost", tmp_path / "nope.fmu"),),
+        system.connections,
+        system.start,
+        system.stop,
+        system.step,
+    )
     with pytest.raises(ssp.SspError, match="nope.fmu does not exist"):
         ssp.write_ssp(bad, target)
     assert target.read_bytes() == b"previous"
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".out.ssp")) == []
-    wrong = ssp.System(system.name, (ssp.Component("plant", system.components[0].fmu,
-                                                   {"no_such_parameter": 1.0}),),
-                       (), system.start, system.stop, system.step)
+    wrong = ssp.System(
+        system.name,
+        (ssp.Component("plant", system.components[0].fmu, {"no_such_parameter": 1.0}),),
+        (),
+        system.start,
+        system.stop,
+        system.step,
+    )
     with pytest.raises(ssp.SspError, match="no_such_parameter"):
         ssp.write_ssp(wrong, target)
     assert target.read_bytes() == b"previous"
@@ -360,16 +395,18 @@ def test_cli_exports_one_variant_and_names_the_choices(tmp_path, dist, capsys, m
     """Cases x sweep -> the command asks for --variant, listing the runs; what SSP cannot
     carry (input derivatives) is said, not silently lost."""
     from wingflap.cli import main as cli
+
     monkeypatch.setenv("WINGFLAP_DIST", str(dist))
-    text = scenario_text(controlled=True).replace(
-        'to = "plant.f_b"', 'to = "plant.f_b"\nderivative = "load.f_b_dot"')
-    text += ('[[case]]\nlabel = "open loop"\nremove = ["ctrl"]\n'
-             '[[case]]\nlabel = "LQR"\n'
-             '[sweep]\nparameter = "V"\nvalues = ["0.9 V_F", "1.02 V_F"]\n')
+    text = scenario_text(controlled=True).replace('to = "plant.f_b"', 'to = "plant.f_b"\nderivative = "load.f_b_dot"')
+    text += (
+        '[[case]]\nlabel = "open loop"\nremove = ["ctrl"]\n'
+        '[[case]]\nlabel = "LQR"\n'
+        '[sweep]\nparameter = "V"\nvalues = ["0.9 V_F", "1.02 V_F"]\n'
+    )
     path = tmp_path / "cases.toml"
     path.write_text(text)
     out = tmp_path / "cases.ssp"
-    assert cli.main(["export-ssp", str(path), "-o", str(out)]) == 2    # a usage error
+    assert cli.main(["export-ssp", str(path), "-o", str(out)]) == 2  # a usage error
     err = capsys.readouterr().err
     assert "4 runs" in err and "--variant" in err and "'LQR, V = 1.02 V_F'" in err
     assert not out.exists()
@@ -379,9 +416,9 @@ def test_cli_exports_one_variant_and_names_the_choices(tmp_path, dist, capsys, m
         assert "resources/LQR.fmu" in z.namelist()
         root = etree.fromstring(z.read("SystemStructure.ssd"))
     assert root.find(".//ssd:Component[@name='ctrl']", NS) is not None
-    assert cli.main(["export-ssp", str(path), "-o", str(out), "--variant", "0"]) == 0   # by index
+    assert cli.main(["export-ssp", str(path), "-o", str(out), "--variant", "0"]) == 0  # by index
     with zipfile.ZipFile(out) as z:
-        assert "resources/LQR.fmu" not in z.namelist()      # case "open loop" removes ctrl
+        assert "resources/LQR.fmu" not in z.namelist()  # case "open loop" removes ctrl
     assert ssp.default_experiment(out) == (0.0, STOP, STEP)
 
 
@@ -398,11 +435,14 @@ def test_runner_names_a_bad_output(closed_loop, tmp_path):
 
 # ---------------------------------------------------------------- multi-rate
 
-def digital_loop(tmp_path: Path, dist: Path, name: str, ctrl_step: str = "5 ms", delay: int = 0,
-                 plant_step: str | None = None) -> scenario.Scenario:
+
+def digital_loop(
+    tmp_path: Path, dist: Path, name: str, ctrl_step: str = "5 ms", delay: int = 0, plant_step: str | None = None
+) -> scenario.Scenario:
     """Plant + VelocityFeedback (own step), Jacobi, released from alpha_0 = 0.01 rad."""
     path = tmp_path / f"{name}.toml"
-    path.write_text(textwrap.dedent(f"""
+    path.write_text(
+        textwrap.dedent(f"""
         name = "{name}"
         record = ["plant.h", "plant.alpha", "plant.beta", "plant.x[7]", "plant.u"]
         [master]
@@ -430,7 +470,8 @@ def digital_loop(tmp_path: Path, dist: Path, name: str, ctrl_step: str = "5 ms",
         from = "ctrl.u"
         to = "plant.u"
         delay = {delay}
-    """))
+    """)
+    )
     return scenario.load(path, dist=dist)
 
 
@@ -448,7 +489,8 @@ def test_multi_rate_system_runs_in_libcosim_as_in_the_master(tmp_path, dist):
     assert hint is not None and float(hint.get("value")) == 5e-3
     assert root.find(".//ssd:Component[@name='plant']/ssd:Annotations", NS) is None
     from fmpy.ssp.ssd import read_ssd
-    read_ssd(str(tmp_path / "digital.ssp"), validate=True)      # still valid SSP 1.0
+
+    read_ssd(str(tmp_path / "digital.ssp"), validate=True)  # still valid SSP 1.0
     fast = master.run(digital_loop(tmp_path, dist, "fast", ctrl_step="1 ms"))
     assert relative_errors(fast, got)["plant.alpha"] > 1e-4
 
@@ -479,8 +521,7 @@ def test_a_delay_is_refused_or_dropped_with_a_note(tmp_path, dist, capsys):
     assert any("osp:StepSizeHint (ctrl: 0.005 s)" in n for n in notes), notes
     assert ssp_cli.main([str(sc.file), "-o", str(tmp_path / "cli.ssp"), "--dist", str(dist)]) == 1
     assert "delay = 1" in capsys.readouterr().err
-    assert ssp_cli.main([str(sc.file), "-o", str(tmp_path / "cli.ssp"), "--dist", str(dist),
-                         "--drop-delays"]) == 0
+    assert ssp_cli.main([str(sc.file), "-o", str(tmp_path / "cli.ssp"), "--dist", str(dist), "--drop-delays"]) == 0
     assert "note: computational delays dropped" in capsys.readouterr().err
 
 

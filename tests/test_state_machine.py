@@ -16,6 +16,7 @@ All calls go through ctypes (fmpy's FMU2Slave function wrappers) in one
 subprocess per model, so that a crash fails the tests instead of killing
 pytest.
 """
+
 from __future__ import annotations
 
 import json
@@ -23,8 +24,7 @@ import subprocess
 import sys
 
 import pytest
-
-from raw_fmi import H, STATES, RawSlave, fmi2Error, fmi2OK, status_of
+from raw_fmi import STATES, H, RawSlave, fmi2Error, fmi2OK, status_of
 
 from wingflap.fmus import native as build_native
 
@@ -56,18 +56,33 @@ ALLOWED = {
 # Allowed calls that are safe to make in any allowed state and must succeed
 # (fmi2GetStatus & co. may legitimately return fmi2Discard outside async
 # steps, so they are only tested where forbidden).
-MUST_SUCCEED = {"fmi2GetReal(output)", "fmi2SetReal(input)", "fmi2SetReal(tunable parameter)",
-                "fmi2GetFMUstate", "fmi2SetDebugLogging", "fmi2GetInteger(parameter)"}
+MUST_SUCCEED = {
+    "fmi2GetReal(output)",
+    "fmi2SetReal(input)",
+    "fmi2SetReal(tunable parameter)",
+    "fmi2GetFMUstate",
+    "fmi2SetDebugLogging",
+    "fmi2GetInteger(parameter)",
+}
 
 FORBIDDEN = [(s, f) for f, ok in ALLOWED.items() for s in STATES if s not in ok]
 SUCCEED = [(s, f) for f, ok in ALLOWED.items() if f in MUST_SUCCEED for s in STATES if s in ok]
-NULL_FUNCTIONS = ("fmi2SetupExperiment", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode",
-                  "fmi2Terminate", "fmi2Reset", "fmi2DoStep", "fmi2GetReal(output)",
-                  "fmi2SetReal(input)", "fmi2GetFMUstate", "fmi2SetDebugLogging")
-
+NULL_FUNCTIONS = (
+    "fmi2SetupExperiment",
+    "fmi2EnterInitializationMode",
+    "fmi2ExitInitializationMode",
+    "fmi2Terminate",
+    "fmi2Reset",
+    "fmi2DoStep",
+    "fmi2GetReal(output)",
+    "fmi2SetReal(input)",
+    "fmi2GetFMUstate",
+    "fmi2SetDebugLogging",
+)
 
 
 # --------------------------------------------------------------- the child
+
 
 def child(fmu_path: str) -> None:
     """Run every pair; print one JSON document."""
@@ -107,10 +122,12 @@ def child(fmu_path: str) -> None:
             "fmi2GetInteger(parameter)": lambda: fmu.fmi2GetInteger(c, vr(fixed_int), 1, (c_int * 1)()),
             "fmi2SetReal(input)": lambda: fmu.fmi2SetReal(c, vr(inp), 1, real_buf(0.0)),
             "fmi2SetReal(fixed parameter)": lambda: fmu.fmi2SetReal(c, vr(fixed), 1, real_buf(float(fixed.start))),
-            "fmi2SetReal(tunable parameter)": lambda: fmu.fmi2SetReal(c, vr(tunable), 1,
-                                                                      real_buf(float(tunable.start))),
-            "fmi2SetInteger(fixed parameter)": lambda: fmu.fmi2SetInteger(c, vr(fixed_int), 1,
-                                                                          (c_int * 1)(int(fixed_int.start))),
+            "fmi2SetReal(tunable parameter)": lambda: fmu.fmi2SetReal(
+                c, vr(tunable), 1, real_buf(float(tunable.start))
+            ),
+            "fmi2SetInteger(fixed parameter)": lambda: fmu.fmi2SetInteger(
+                c, vr(fixed_int), 1, (c_int * 1)(int(fixed_int.start))
+            ),
             "fmi2SetReal(output)": lambda: fmu.fmi2SetReal(c, vr(out), 1, real_buf(0.0)),
             "fmi2GetStatus": lambda: fmu.fmi2GetStatus(c, 0, byref(c_int())),
             "fmi2GetRealStatus": lambda: fmu.fmi2GetRealStatus(c, 2, byref(c_double())),
@@ -143,9 +160,15 @@ def child(fmu_path: str) -> None:
     reference = normal_run(c)
     fmu.fmi2FreeInstance(c)
 
-    needs = {"fmi2GetReal(output)": out, "fmi2SetReal(output)": out, "fmi2SetReal(input)": inp,
-             "fmi2SetReal(fixed parameter)": fixed, "fmi2SetReal(tunable parameter)": tunable,
-             "fmi2GetInteger(parameter)": fixed_int, "fmi2SetInteger(fixed parameter)": fixed_int}
+    needs = {
+        "fmi2GetReal(output)": out,
+        "fmi2SetReal(output)": out,
+        "fmi2SetReal(input)": inp,
+        "fmi2SetReal(fixed parameter)": fixed,
+        "fmi2SetReal(tunable parameter)": tunable,
+        "fmi2GetInteger(parameter)": fixed_int,
+        "fmi2SetInteger(fixed parameter)": fixed_int,
+    }
     rows = []
     for state, function in FORBIDDEN + SUCCEED:
         if function in needs and needs[function] is None:
@@ -163,8 +186,17 @@ def child(fmu_path: str) -> None:
         except FMICallException as e:
             rerun, rerun_error = None, str(e)
         fmu.fmi2FreeInstance(c)
-        rows.append(dict(state=state, function=function, status=st, messages=messages,
-                         reset=reset, rerun_same=rerun == reference, rerun_error=rerun_error))
+        rows.append(
+            dict(
+                state=state,
+                function=function,
+                status=st,
+                messages=messages,
+                reset=reset,
+                rerun_same=rerun == reference,
+                rerun_error=rerun_error,
+            )
+        )
 
     null_rows = []
     for function in NULL_FUNCTIONS:
@@ -177,6 +209,7 @@ def child(fmu_path: str) -> None:
 
 # ---------------------------------------------------------------- the tests
 
+
 @pytest.fixture(scope="module", params=MODELS)
 def table(request, native_fmu):
     model = request.param
@@ -184,18 +217,16 @@ def table(request, native_fmu):
         fmu = native_fmu(model)
     except build_native.BuildError as e:
         pytest.fail(f"{model} does not build:\n{e}", pytrace=False)
-    p = subprocess.run([sys.executable, __file__, str(fmu)], capture_output=True, text=True,
-                       timeout=300)
+    p = subprocess.run([sys.executable, __file__, str(fmu)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, f"{model}: the state-machine child died (exit {p.returncode}):\n{p.stderr[-3000:]}"
     doc = json.loads(p.stdout.strip().splitlines()[-1])
-    return ({(r["state"], r["function"]): r for r in doc["rows"]}, {r["function"]: r for r in doc["null"]},
-            model)
+    return ({(r["state"], r["function"]): r for r in doc["rows"]}, {r["function"]: r for r in doc["null"]}, model)
 
 
 def row_of(table, state, function) -> dict:
     row = table[0].get((state, function))
     if row is None:
-        if table[2] == "WingFlap":   # the plant has every kind of variable: never skipped
+        if table[2] == "WingFlap":  # the plant has every kind of variable: never skipped
             pytest.fail(f"the plant has no variable for {function}")
         pytest.skip(f"{table[2]} has no variable for {function}")
     return row
@@ -206,8 +237,9 @@ def test_forbidden_call_is_refused_and_instance_recovers(table, state, function)
     row = row_of(table, state, function)
     assert row["status"] == fmi2Error, f"{function} in {state} returned {row['status']}, want fmi2Error"
     name = function.split("(")[0]
-    assert any(name in m for m in row["messages"]), \
+    assert any(name in m for m in row["messages"]), (
         f"{function} in {state}: no error message naming {name}; logged {row['messages']}"
+    )
     assert row["reset"] == fmi2OK, f"fmi2Reset after the refused call returned {row['reset']}"
     assert row["rerun_same"], f"after fmi2Reset a normal run differs or fails: {row['rerun_error']}"
 

@@ -3,6 +3,7 @@
 Oracle: the same sweep run in memory (wingflap.cosim.sweep.run_all without a folder,
 serially): the stored histories must be its arrays bit for bit (every record_interval-th
 point: numpy slicing), the summary its metrics; files read back with pyarrow itself."""
+
 from __future__ import annotations
 
 import json
@@ -13,8 +14,9 @@ import pytest
 pa = pytest.importorskip("pyarrow")
 pq = pytest.importorskip("pyarrow.parquet")
 
-import wingflap  # noqa: E402
 from sweep_text import text  # noqa: E402
+
+import wingflap  # noqa: E402
 from wingflap.cosim import scenario as S  # noqa: E402
 from wingflap.cosim import sweep  # noqa: E402
 
@@ -45,8 +47,13 @@ def stored(sc, tmp_path_factory):
 
 def test_the_folder_is_the_store_and_nothing_else(stored):
     out, summary = stored
-    assert sorted(p.name for p in out.iterdir()) == ["histories.parquet", "manifest.json", "store_test_map.png",
-                                                     "summary.csv", "summary.parquet"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "histories.parquet",
+        "manifest.json",
+        "store_test_map.png",
+        "summary.csv",
+        "summary.parquet",
+    ]
     assert not list(out.parent.glob(".store_test.partial-*")) and not (out.parent / "store_test.incomplete").exists()
     assert summary.n_runs == 12 and summary.store == out
 
@@ -91,8 +98,10 @@ def test_summary_has_every_swept_value_and_metric(stored, memory, sc):
 
 
 def test_record_interval_keeps_every_nth_point(sc, memory, tmp_path):
-    thin = S.load(_write(tmp_path, text().replace('store = "parquet"', 'store = "parquet"\nrecord_interval = 5')),
-                  dist=sc.fmus["plant"].path.parent)
+    thin = S.load(
+        _write(tmp_path, text().replace('store = "parquet"', 'store = "parquet"\nrecord_interval = 5')),
+        dist=sc.fmus["plant"].path.parent,
+    )
     out = tmp_path / "thin"
     sweep.run_all(thin, out, workers=1, plot=False)
     _, h = wingflap.load_results(out)
@@ -103,16 +112,19 @@ def test_record_interval_keeps_every_nth_point(sc, memory, tmp_path):
     t = pq.read_table(out / "summary.parquet")
     assert t.column("peak |plant.h|")[3].as_py() == r.metrics["variables"]["plant.h"]["peak"]
     # a time: one point per 10 ms of the 2 ms grid
-    thin = S.load(_write(tmp_path, text().replace('store = "parquet"', 'store = "parquet"\nrecord_interval = "10 ms"')),
-                  dist=sc.fmus["plant"].path.parent)
+    thin = S.load(
+        _write(tmp_path, text().replace('store = "parquet"', 'store = "parquet"\nrecord_interval = "10 ms"')),
+        dist=sc.fmus["plant"].path.parent,
+    )
     sweep.run_all(thin, out, workers=1, plot=False)
     _, h = wingflap.load_results(out)
     assert np.array_equal(h["time"].to_numpy(), r.time[::5])
 
 
 def test_a_small_scenario_keeps_its_csv_files(sc, tmp_path):
-    small = S.load(_write(tmp_path, text().replace('store = "parquet"', 'store = "auto"')),
-                   dist=sc.fmus["plant"].path.parent)
+    small = S.load(
+        _write(tmp_path, text().replace('store = "parquet"', 'store = "auto"')), dist=sc.fmus["plant"].path.parent
+    )
     out = tmp_path / "small"
     sweep.run_all(small, out, workers=1, plot=False)
     assert len(list(out.glob("*_V_*.csv"))) == 12 and not (out / "histories.parquet").exists()
@@ -128,8 +140,12 @@ def _write(tmp_path, body, name="s.toml"):
 
 def test_three_parameters_give_a_pair_plot_and_the_terminal_no_unit_1(sc, tmp_path, capsys):
     import re
+
     from wingflap.cli import run as run_cli
-    body = text(name="pairs", sweep="""
+
+    body = text(
+        name="pairs",
+        sweep="""
 [results]
 store = "parquet"
 [plot]
@@ -142,11 +158,11 @@ samples = 8
 V = { from = "0.8 V_F", to = "1.0 V_F" }
 "load.P_m" = { from = "0.5 lbf/ft", to = "1 lbf/ft", label = "P_m" }
 zeta_beta = { from = 0.01, to = 0.03 }
-""").replace('record = ["plant.h", "plant.alpha", "plant.u"]', 'record = ["plant.x[4]", "plant.alpha", "plant.u"]')
+""",
+    ).replace('record = ["plant.h", "plant.alpha", "plant.u"]', 'record = ["plant.x[4]", "plant.alpha", "plant.u"]')
     p = _write(tmp_path, body, "pairs.toml")
     out = tmp_path / "pairs"
-    assert run_cli.main([str(p), "--out", str(out), "--dist", str(sc.fmus["plant"].path.parent),
-                         "--workers", "1"]) == 0
+    assert run_cli.main([str(p), "--out", str(out), "--dist", str(sc.fmus["plant"].path.parent), "--workers", "1"]) == 0
     assert (out / "pairs_pairs.png").is_file()
     printed = capsys.readouterr().out
     # a dimensionless value is printed without a unit (issue 19): "peak |h/b| = 0.00248"

@@ -5,6 +5,7 @@ empty tmpfs mounted over dist/ and over the output folder, as a worker on
 another machine would see them: the client must send the FMUs, and write every
 file itself.
 """
+
 from __future__ import annotations
 
 import csv
@@ -18,8 +19,8 @@ import time
 import numpy as np
 import pytest
 
-from wingflap.cosim import scenario as S
 from wingflap.cosim import batches as batches_mod
+from wingflap.cosim import scenario as S
 from wingflap.cosim import sweep
 
 TEXT = """
@@ -101,15 +102,18 @@ def test_processes_give_identical_results(sc, serial, tmp_path):
     _same(serial, sweep.run_all(sc, out, workers=2))
     rows = list(csv.DictReader(open(out / "summary.csv")))
     assert len(rows) == 6 and rows[0]["label"] == "open, V = 0.8 V_F"
-    assert float(rows[0]["peak |plant.h| [m]"]) == pytest.approx(serial.results[0].metrics["variables"]["plant.h"]["peak"])
+    assert float(rows[0]["peak |plant.h| [m]"]) == pytest.approx(
+        serial.results[0].metrics["variables"]["plant.h"]["peak"]
+    )
     assert (out / "sweep_test.png").exists() and (out / "sweep_test_sweep.png").exists()
     assert len(list(out.glob("0*_*.csv"))) == 6
 
 
 def test_dask_cluster_gives_identical_results(sc, serial):
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
         _same(serial, sweep.run_all(sc, None, scheduler=cluster.scheduler_address))
 
 
@@ -131,8 +135,10 @@ def _wait_for(path, seconds=60):
     raise TimeoutError(f"{path} did not appear")
 
 
-@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0 or not shutil.which("unshare"),
-                    reason="needs root and unshare (its own mount namespace for the worker)")
+@pytest.mark.skipif(
+    not hasattr(os, "geteuid") or os.geteuid() != 0 or not shutil.which("unshare"),
+    reason="needs root and unshare (its own mount namespace for the worker)",
+)
 def test_a_worker_that_cannot_see_the_client_files(sc, serial, dist, tmp_path):
     pytest.importorskip("distributed")
     out = tmp_path / "results" / "sweep"
@@ -140,18 +146,43 @@ def test_a_worker_that_cannot_see_the_client_files(sc, serial, dist, tmp_path):
     local = tmp_path / "worker-space"
     local.mkdir()
     sfile = tmp_path / "scheduler.json"
-    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                                  "--port", "0", "--no-dashboard", "--scheduler-file", str(sfile)],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    scheduler = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "distributed.cli.dask_scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--no-dashboard",
+            "--scheduler-file",
+            str(sfile),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     worker = None
     try:
         address = _wait_for(sfile)["address"]
         hide = f"mount -t tmpfs tmpfs {dist} && mount -t tmpfs tmpfs {out.parent}"
-        worker = subprocess.Popen(["unshare", "-m", "--propagation", "private", "sh", "-c",
-                                   f"{hide} && exec {sys.executable} -m distributed.cli.dask_worker {address} "
-                                   f"--nworkers 1 --nthreads 1 --no-dashboard --local-directory {local}"],
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        worker = subprocess.Popen(
+            [
+                "unshare",
+                "-m",
+                "--propagation",
+                "private",
+                "sh",
+                "-c",
+                f"{hide} && exec {sys.executable} -m distributed.cli.dask_worker {address} "
+                f"--nworkers 1 --nthreads 1 --no-dashboard --local-directory {local}",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         from distributed import Client
+
         with Client(address) as client:
             client.wait_for_workers(1, timeout=60)
             seen = client.run(lambda: (os.listdir(dist), os.path.exists(out.parent)))

@@ -30,6 +30,7 @@ against independent oracles.
 The library under test is wf_math.c compiled alone, with a small loop shim
 (written here) so that numpy arrays cross ctypes in one call.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -77,8 +78,12 @@ def lib(tmp_path_factory):
     d = tmp_path_factory.mktemp("wf_math")
     (d / "shim.c").write_text(SHIM)
     out = d / "libwf_math_test.so"
-    subprocess.run([_cc(), *STRICT, f"-I{WF_MATH.parent}", str(WF_MATH), str(d / "shim.c"), "-o", str(out)],
-                   check=True, capture_output=True, text=True)
+    subprocess.run(
+        [_cc(), *STRICT, f"-I{WF_MATH.parent}", str(WF_MATH), str(d / "shim.c"), "-o", str(out)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     lib = ctypes.CDLL(str(out))
     for f in FUNCS:
         getattr(lib, f"vec_{f}").argtypes = [ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p]
@@ -103,17 +108,18 @@ def _glibc_scalar(name: str):
     def g(v):
         try:
             return f(v)
-        except OverflowError:          # math raises where C returns HUGE_VAL
+        except OverflowError:  # math raises where C returns HUGE_VAL
             return math.inf
-        except ValueError:             # ... and where C returns NaN
+        except ValueError:  # ... and where C returns NaN
             return math.nan
+
     return g
 
 
 def glibc(name: str, x) -> np.ndarray:
     """libm's function through Python's math module (numpy's own SIMD
     versions of exp/sin/cos are not glibc's)."""
-    with np.errstate(over="ignore", invalid="ignore"):     # inf/nan results are intended here
+    with np.errstate(over="ignore", invalid="ignore"):  # inf/nan results are intended here
         return np.frompyfunc(_glibc_scalar(name), 1, 1)(np.asarray(x, dtype=np.float64)).astype(np.float64)
 
 
@@ -125,6 +131,7 @@ def ulp_distance(a, b) -> np.ndarray:
     def ordered(v):
         i = v.view(np.int64)
         return np.where(i < 0, -(i & np.int64(0x7FFFFFFFFFFFFFFF)), i)
+
     d = np.abs(ordered(a) - ordered(b))
     na, nb = np.isnan(a), np.isnan(b)
     return np.where(na & nb, 0, np.where(na | nb, np.iinfo(np.int64).max, d))
@@ -139,16 +146,37 @@ def log_uniform(g, lo_exp, hi_exp, n, signed=True):
     return x * g.choice([-1.0, 1.0], n) if signed else x
 
 
-EDGES = [0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308, -2.2250738585072014e-308, 1e-300, 1e-20,
-         2.0**-27, 2.0**-26, 1e-8, 0.5, 1.0, -1.0, 2.0, 1e10, 1e300, 1.7976931348623157e308,
-         -1.7976931348623157e308, math.inf, -math.inf, math.nan]
+EDGES = [
+    0.0,
+    -0.0,
+    5e-324,
+    -5e-324,
+    2.2250738585072014e-308,
+    -2.2250738585072014e-308,
+    1e-300,
+    1e-20,
+    2.0**-27,
+    2.0**-26,
+    1e-8,
+    0.5,
+    1.0,
+    -1.0,
+    2.0,
+    1e10,
+    1e300,
+    1.7976931348623157e308,
+    -1.7976931348623157e308,
+    math.inf,
+    -math.inf,
+    math.nan,
+]
 
 
 # ------------------------------------------------------------ build, symbols
 
+
 def _undefined(so: Path) -> set:
-    nm = subprocess.run(["nm", "-D", "--undefined-only", str(so)], check=True, capture_output=True,
-                        text=True).stdout
+    nm = subprocess.run(["nm", "-D", "--undefined-only", str(so)], check=True, capture_output=True, text=True).stdout
     return {ln.split()[-1].split("@")[0] for ln in nm.splitlines() if ln.split()[:1] == ["U"]}
 
 
@@ -159,28 +187,30 @@ def test_wf_math_compiles_strictly_and_needs_only_frexp_and_ldexp(lib, tmp_path)
         pytest.skip("no nm (binutils)")
     assert _undefined(Path(lib._name)) <= {"frexp", "ldexp"}
     out = tmp_path / "wf_math_O0.so"
-    subprocess.run([_cc(), *STRICT, "-O0", str(WF_MATH), "-o", str(out)], check=True, capture_output=True,
-                   text=True)
+    subprocess.run([_cc(), *STRICT, "-O0", str(WF_MATH), "-o", str(out)], check=True, capture_output=True, text=True)
     assert _undefined(out) <= {"frexp", "ldexp"}
 
 
 # ------------------------------------------------------------------- sqrt
 
+
 def test_sqrt_is_bit_identical_to_the_hardware_square_root(lib):
     g = rng()
-    x = np.concatenate([
-        log_uniform(g, -1074, 1024, N, signed=False),
-        g.uniform(0.0, 4.0, 10**5),
-        np.arange(1.0, 10**4 + 1) ** 2,                       # perfect squares
-        np.array([abs(v) for v in EDGES if not math.isnan(v)] + [-1.0, -5e-324, -math.inf, math.nan]),
-        -log_uniform(g, -1074, 1024, 1000, signed=False),     # negative: NaN
-    ])
+    x = np.concatenate(
+        [
+            log_uniform(g, -1074, 1024, N, signed=False),
+            g.uniform(0.0, 4.0, 10**5),
+            np.arange(1.0, 10**4 + 1) ** 2,  # perfect squares
+            np.array([abs(v) for v in EDGES if not math.isnan(v)] + [-1.0, -5e-324, -math.inf, math.nan]),
+            -log_uniform(g, -1074, 1024, 1000, signed=False),  # negative: NaN
+        ]
+    )
     with np.errstate(invalid="ignore"):
         ref = np.sqrt(x)
     got = wf(lib, "sqrt", x)
     same = (got.view(np.int64) == ref.view(np.int64)) | (np.isnan(got) & np.isnan(ref))
     assert same.all(), list(zip(x[~same][:5], got[~same][:5], ref[~same][:5]))
-    assert math.copysign(1.0, wf(lib, "sqrt", [-0.0])[0]) == -1.0     # sqrt(-0) = -0
+    assert math.copysign(1.0, wf(lib, "sqrt", [-0.0])[0]) == -1.0  # sqrt(-0) = -0
 
 
 def test_sqrt_rounds_correctly_next_to_the_rounding_boundaries(lib):
@@ -192,7 +222,7 @@ def test_sqrt_rounds_correctly_next_to_the_rounding_boundaries(lib):
     xs = []
     for y in ys:
         for root in (Fraction(y) + Fraction(math.ulp(y)) / 2, Fraction(y)):
-            v = float(root * root)                           # the double nearest root^2
+            v = float(root * root)  # the double nearest root^2
             xs += [v, np.nextafter(v, math.inf), np.nextafter(v, 0.0)]
     x = np.array(xs)
     got, ref = wf(lib, "sqrt", x), np.sqrt(x)
@@ -200,6 +230,7 @@ def test_sqrt_rounds_correctly_next_to_the_rounding_boundaries(lib):
 
 
 # --------------------------------------------------- exp, cos, sin, acos
+
 
 @functools.lru_cache(maxsize=1)
 def _domains_cached():
@@ -213,18 +244,56 @@ def _domains(g):
         v = float(Fraction(int(k)) * PI_FRAC / 2)
         reduction += [v, np.nextafter(v, 0), np.nextafter(v, math.inf), -v]
     reduction += [1.6e6, np.nextafter(1.6e6, 0), 0.7853981633974483, np.nextafter(0.7853981633974483, 1)]
-    trig = [g.uniform(-10, 10, N // 4), g.uniform(-1e5, 1e5, N // 4), log_uniform(g, -30, 21, N // 4),
-            log_uniform(g, 21, 1024, N // 4), np.array(reduction)]
+    trig = [
+        g.uniform(-10, 10, N // 4),
+        g.uniform(-1e5, 1e5, N // 4),
+        log_uniform(g, -30, 21, N // 4),
+        log_uniform(g, 21, 1024, N // 4),
+        np.array(reduction),
+    ]
     return {
-        "exp": [g.uniform(-746, 710, N // 2), g.uniform(-1, 1, N // 4), log_uniform(g, -60, 0, N // 8),
-                g.uniform(-745.2, -708, N // 8),           # subnormal results
-                np.array([709.782712893384, np.nextafter(709.782712893384, 800), -745.1332191019411,
-                          -745.1332191019412, -708.3964185322641, 1e-300, -1e-300, 745.0, -746.0,
-                          math.log(2), -math.log(2), 100 * math.log(2)])],
-        "acos": [g.uniform(-1, 1, N // 2), log_uniform(g, -60, 0, N // 4),
-                 1 - 2.0 ** g.uniform(-53, -1, N // 8), -1 + 2.0 ** g.uniform(-53, -1, N // 8),
-                 np.array([0.5, -0.5, np.nextafter(0.5, 1), np.nextafter(-0.5, -1), 1 - 2.0**-53,
-                           -1 + 2.0**-53, 1.0 + 2.0**-52, -1.0 - 2.0**-52, 2.0, -1e300])],
+        "exp": [
+            g.uniform(-746, 710, N // 2),
+            g.uniform(-1, 1, N // 4),
+            log_uniform(g, -60, 0, N // 8),
+            g.uniform(-745.2, -708, N // 8),  # subnormal results
+            np.array(
+                [
+                    709.782712893384,
+                    np.nextafter(709.782712893384, 800),
+                    -745.1332191019411,
+                    -745.1332191019412,
+                    -708.3964185322641,
+                    1e-300,
+                    -1e-300,
+                    745.0,
+                    -746.0,
+                    math.log(2),
+                    -math.log(2),
+                    100 * math.log(2),
+                ]
+            ),
+        ],
+        "acos": [
+            g.uniform(-1, 1, N // 2),
+            log_uniform(g, -60, 0, N // 4),
+            1 - 2.0 ** g.uniform(-53, -1, N // 8),
+            -1 + 2.0 ** g.uniform(-53, -1, N // 8),
+            np.array(
+                [
+                    0.5,
+                    -0.5,
+                    np.nextafter(0.5, 1),
+                    np.nextafter(-0.5, -1),
+                    1 - 2.0**-53,
+                    -1 + 2.0**-53,
+                    1.0 + 2.0**-52,
+                    -1.0 - 2.0**-52,
+                    2.0,
+                    -1e300,
+                ]
+            ),
+        ],
         "cos": trig,
         "sin": trig,
     }
@@ -242,16 +311,35 @@ def test_within_one_ulp_of_glibc(lib, name):
     assert np.mean(d > 0) < 0.005, np.mean(d > 0)
 
 
-@pytest.mark.parametrize("name,x,expected", [
-    ("exp", 0.0, 1.0), ("exp", -0.0, 1.0), ("exp", math.inf, math.inf), ("exp", -math.inf, 0.0),
-    ("exp", 710.0, math.inf), ("exp", -746.0, 0.0), ("exp", -745.1332191019411, 5e-324),
-    ("cos", 0.0, 1.0), ("cos", -0.0, 1.0), ("cos", math.inf, math.nan), ("cos", -math.inf, math.nan),
-    ("sin", 0.0, 0.0), ("sin", -0.0, -0.0), ("sin", 5e-324, 5e-324), ("sin", -5e-324, -5e-324),
-    ("sin", math.inf, math.nan), ("sin", -math.inf, math.nan),
-    ("acos", 1.0, 0.0), ("acos", -1.0, math.pi), ("acos", 0.0, math.pi / 2), ("acos", -0.0, math.pi / 2),
-    ("acos", 1.0000000000000002, math.nan), ("acos", -math.inf, math.nan),
-    *[(f, math.nan, math.nan) for f in FUNCS],
-])
+@pytest.mark.parametrize(
+    "name,x,expected",
+    [
+        ("exp", 0.0, 1.0),
+        ("exp", -0.0, 1.0),
+        ("exp", math.inf, math.inf),
+        ("exp", -math.inf, 0.0),
+        ("exp", 710.0, math.inf),
+        ("exp", -746.0, 0.0),
+        ("exp", -745.1332191019411, 5e-324),
+        ("cos", 0.0, 1.0),
+        ("cos", -0.0, 1.0),
+        ("cos", math.inf, math.nan),
+        ("cos", -math.inf, math.nan),
+        ("sin", 0.0, 0.0),
+        ("sin", -0.0, -0.0),
+        ("sin", 5e-324, 5e-324),
+        ("sin", -5e-324, -5e-324),
+        ("sin", math.inf, math.nan),
+        ("sin", -math.inf, math.nan),
+        ("acos", 1.0, 0.0),
+        ("acos", -1.0, math.pi),
+        ("acos", 0.0, math.pi / 2),
+        ("acos", -0.0, math.pi / 2),
+        ("acos", 1.0000000000000002, math.nan),
+        ("acos", -math.inf, math.nan),
+        *[(f, math.nan, math.nan) for f in FUNCS],
+    ],
+)
 def test_special_values(lib, name, x, expected):
     """C99 Annex F values, signs of zeros included."""
     y = wf(lib, name, [x])[0]
@@ -267,16 +355,18 @@ def test_error_against_the_exact_value_is_near_half_an_ulp(lib):
     mpmath = pytest.importorskip("mpmath")
     mpmath.mp.prec = 200
     g = rng()
-    cases = {"exp": (mpmath.exp, np.concatenate([g.uniform(-700, 700, 1000), g.uniform(-1, 1, 1000)])),
-             "cos": (mpmath.cos, np.concatenate([g.uniform(-10, 10, 1000), log_uniform(g, 21, 1000, 500)])),
-             "sin": (mpmath.sin, np.concatenate([g.uniform(-10, 10, 1000), log_uniform(g, 21, 1000, 500)])),
-             "acos": (mpmath.acos, g.uniform(-1, 1, 2000))}
+    cases = {
+        "exp": (mpmath.exp, np.concatenate([g.uniform(-700, 700, 1000), g.uniform(-1, 1, 1000)])),
+        "cos": (mpmath.cos, np.concatenate([g.uniform(-10, 10, 1000), log_uniform(g, 21, 1000, 500)])),
+        "sin": (mpmath.sin, np.concatenate([g.uniform(-10, 10, 1000), log_uniform(g, 21, 1000, 500)])),
+        "acos": (mpmath.acos, g.uniform(-1, 1, 2000)),
+    }
     for name, (f, x) in cases.items():
         y = wf(lib, name, x)
         worst = 0.0
         for xi, yi in zip(x.tolist(), y.tolist()):
             t = f(mpmath.mpf(xi))
-            _, e = mpmath.frexp(t)                  # t = m 2^e, m in [0.5, 1): ulp = 2^(e-53)
+            _, e = mpmath.frexp(t)  # t = m 2^e, m in [0.5, 1): ulp = 2^(e-53)
             worst = max(worst, float(abs(mpmath.mpf(yi) - t) / mpmath.mpf(2) ** max(int(e) - 53, -1074)))
         assert worst < 0.52, (name, worst)
 
@@ -290,7 +380,7 @@ WORST_REDUCTION = 6381956970095103.0 * 2.0**797
 def _near_multiples_of_pio2(g) -> np.ndarray:
     xs = [WORST_REDUCTION, -WORST_REDUCTION]
     ks = np.concatenate([np.arange(1, 64), g.integers(64, 2**21, 400)])
-    for k in ks.tolist():             # both reduction paths (the switch is at 1.6e6)
+    for k in ks.tolist():  # both reduction paths (the switch is at 1.6e6)
         v = float(Fraction(k) * PI_FRAC / 2)
         xs += [v, float(np.nextafter(v, 0)), float(np.nextafter(v, math.inf))]
     return np.array(xs)
@@ -315,7 +405,7 @@ def test_cos_sin_next_to_multiples_of_pio2_against_the_exact_value(lib):
     """The arguments that cancel most in the reduction, each against its
     exact value: correctly rounded (the reduction keeps 70+ bits of r)."""
     x = _near_multiples_of_pio2(rng())
-    pi_256 = Fraction(_PI >> (BITS - 256), 1 << 256)       # enough below 2^22 (|r| > 2^-60)
+    pi_256 = Fraction(_PI >> (BITS - 256), 1 << 256)  # enough below 2^22 (|r| > 2^-60)
     exact = np.array([_exact_sin_cos(v, PI_FRAC if abs(v) > 2**22 else pi_256) for v in x.tolist()])
     for j, name in enumerate(("sin", "cos")):
         got = wf(lib, name, x)
@@ -326,12 +416,24 @@ def test_cos_sin_next_to_multiples_of_pio2_against_the_exact_value(lib):
 
 # -------------------------------------------------------------- fmin/fmax
 
-@pytest.mark.parametrize("a,b,lo,hi", [
-    (1.0, 2.0, 1.0, 2.0), (2.0, 1.0, 1.0, 2.0), (-1.0, 1.0, -1.0, 1.0), (3.0, 3.0, 3.0, 3.0),
-    (math.nan, 1.0, 1.0, 1.0), (1.0, math.nan, 1.0, 1.0), (math.nan, -math.inf, -math.inf, -math.inf),
-    (math.inf, -math.inf, -math.inf, math.inf), (5e-324, 0.0, 0.0, 5e-324),
-    (-0.0, 0.0, -0.0, 0.0), (0.0, -0.0, -0.0, 0.0), (-0.0, -0.0, -0.0, -0.0),
-])
+
+@pytest.mark.parametrize(
+    "a,b,lo,hi",
+    [
+        (1.0, 2.0, 1.0, 2.0),
+        (2.0, 1.0, 1.0, 2.0),
+        (-1.0, 1.0, -1.0, 1.0),
+        (3.0, 3.0, 3.0, 3.0),
+        (math.nan, 1.0, 1.0, 1.0),
+        (1.0, math.nan, 1.0, 1.0),
+        (math.nan, -math.inf, -math.inf, -math.inf),
+        (math.inf, -math.inf, -math.inf, math.inf),
+        (5e-324, 0.0, 0.0, 5e-324),
+        (-0.0, 0.0, -0.0, 0.0),
+        (0.0, -0.0, -0.0, 0.0),
+        (-0.0, -0.0, -0.0, -0.0),
+    ],
+)
 def test_fmin_fmax(lib, a, b, lo, hi):
     for f, want in (("call_fmin", lo), ("call_fmax", hi)):
         y = getattr(lib, f)(a, b)
@@ -340,6 +442,7 @@ def test_fmin_fmax(lib, a, b, lo, hi):
 
 
 # -------------------------------------------------------------- ceil_log2
+
 
 def test_ceil_log2_is_exact(lib):
     g = rng()
@@ -355,11 +458,12 @@ def test_ceil_log2_is_exact(lib):
         s = lib.call_ceil_log2(x)
         q = Fraction(x)
         assert Fraction(2) ** s >= q > Fraction(2) ** (s - 1), (x, s)
-    for bad in (0.0, -1.0, math.inf, math.nan):       # outside the contract: 0, no crash
+    for bad in (0.0, -1.0, math.inf, math.nan):  # outside the contract: 0, no crash
         assert lib.call_ceil_log2(bad) == 0
 
 
 # -------------------------------------------------------------- constants
+
 
 def _pi_ln2_fixed(bits: int) -> tuple[int, int]:
     """floor-ish(pi 2^bits), floor-ish(ln 2 2^bits) (error a few units in the
@@ -375,6 +479,7 @@ def _pi_ln2_fixed(bits: int) -> tuple[int, int]:
             sign = -sign if alternating else 1
             k += 1
         return s
+
     pi = 4 * (4 * series(5, True) - series(239, True))
     ln2 = 2 * series(3, False)
     return pi >> 20, ln2 >> 20
@@ -398,9 +503,11 @@ def _round(q: Fraction, bits: int = 53, truncate: bool = False) -> Fraction:
 
 def _c_constants() -> dict:
     text = WF_MATH.read_text()
-    consts = {m.group(1): Fraction(float.fromhex(m.group(2)))
-              for m in re.finditer(r"static const double (\w+) = (0x[0-9a-fA-Fp.+-]+);", text)}
-    block = text[text.index("BEGIN TWO_OVER_PI"):text.index("END TWO_OVER_PI")]
+    consts = {
+        m.group(1): Fraction(float.fromhex(m.group(2)))
+        for m in re.finditer(r"static const double (\w+) = (0x[0-9a-fA-Fp.+-]+);", text)
+    }
+    block = text[text.index("BEGIN TWO_OVER_PI") : text.index("END TWO_OVER_PI")]
     consts["TWO_OVER_PI"] = [int(h, 16) for h in re.findall(r"0x([0-9A-F]{6})", block)]
     return consts
 
@@ -412,7 +519,7 @@ def test_constants_equal_their_values_from_exact_pi_and_ln2():
     assert c["PI_H"] == _round(PI_FRAC) and c["PI_L"] == _round(PI_FRAC - c["PI_H"])
     assert c["INV_PIO2"] == _round(1 / pio2)
     parts = []
-    for _ in range(3):                          # Cody-Waite: 33-bit truncations
+    for _ in range(3):  # Cody-Waite: 33-bit truncations
         parts.append(_round(pio2 - sum(parts), 33, truncate=True))
     parts.append(_round(pio2 - sum(parts)))
     assert [c[f"PIO2_C{i}"] for i in (1, 2, 3, 4)] == parts
@@ -424,5 +531,4 @@ def test_constants_equal_their_values_from_exact_pi_and_ln2():
     # the reduction reads digits up to a + 11, a = floor(971 / 24) for the
     # largest double (2^971 times a 53-bit integer)
     assert 971 // 24 + 11 < n, "too few digits of 2/pi for the largest double"
-    assert int(sum(d << (24 * (n - 1 - i)) for i, d in enumerate(digits))) == \
-        math.floor(2 / PI_FRAC * 2 ** (24 * n))
+    assert int(sum(d << (24 * (n - 1 - i)) for i, d in enumerate(digits))) == math.floor(2 / PI_FRAC * 2 ** (24 * n))

@@ -9,6 +9,7 @@ reached lazily from here:
     res = wingflap.run(sc)                      # one run: res["plant.alpha"], res.to_dataframe()
     summary = wingflap.run_all(sc, "results/x") # every case and sweep point, files written
 """
+
 _API = {
     "scenario_from_dict": ("wingflap.cosim.scenario", "from_dict"),
     "load_scenario": ("wingflap.cosim.scenario", "load"),
@@ -19,14 +20,16 @@ _API = {
 
 
 def __getattr__(name):
-    if name == "__version__":     # from the installed metadata: pyproject.toml is its one source
+    if name == "__version__":  # from the installed metadata: pyproject.toml is its one source
         from importlib.metadata import PackageNotFoundError, version
+
         try:
             return version("wingflap")
-        except PackageNotFoundError:     # a bare source tree, never installed
+        except PackageNotFoundError:  # a bare source tree, never installed
             return "0+unknown"
     if name in _API:
         import importlib
+
         module, attr = _API[name]
         return getattr(importlib.import_module(module), attr)
     raise AttributeError(f"module 'wingflap' has no attribute {name!r}")

@@ -14,6 +14,7 @@ all models.
 The module-level functions without a ``model`` argument describe the plant
 (``WingFlap``), as they always have.
 """
+
 from __future__ import annotations
 
 import math
@@ -25,7 +26,7 @@ from pathlib import Path
 
 from wingflap.paths import DECLARATION_NAME, FMU_SRC, UNITS_NAME
 
-MODELS_DIR = FMU_SRC                     # one folder per model
+MODELS_DIR = FMU_SRC  # one folder per model
 UNITS_FILE = FMU_SRC / "common" / UNITS_NAME
 PLANT = "WingFlap"
 DECLARATION = FMU_SRC / PLANT / DECLARATION_NAME
@@ -80,8 +81,7 @@ class Check:
             s = f"must lie in {self.text}"
         elif self.rule == "choices":
             names = [f"{c} ({lab})" if lab else str(c) for c, lab in zip(self.choices, self.labels)]
-            s = (f"must be {names[0]} or {names[1]}" if len(names) == 2
-                 else "must be one of " + ", ".join(names))
+            s = f"must be {names[0]} or {names[1]}" if len(names) == 2 else "must be one of " + ", ".join(names)
         else:
             return ""
         return f"{s} ({self.reason})" if self.reason else s
@@ -93,8 +93,9 @@ class Check:
         if self.rule == "nonnegative":
             return x >= 0
         if self.rule == "interval":
-            return ((x > self.lo) if self.lo_open else (x >= self.lo)) and \
-                   ((x < self.hi) if self.hi_open else (x <= self.hi))
+            return ((x > self.lo) if self.lo_open else (x >= self.lo)) and (
+                (x < self.hi) if self.hi_open else (x <= self.hi)
+            )
         if self.rule == "choices":
             return x in self.choices
         return True
@@ -112,10 +113,10 @@ class Variable:
     unit: str | None
     start: float | int | None
     description: str
-    check: str | None = None              # the rule's name (Check.rule)
+    check: str | None = None  # the rule's name (Check.rule)
     paper: float | None = None
-    depends_on_inputs: bool = False       # outputs: depends on any input
-    depends_on: tuple | None = None       # outputs: the inputs it depends on (None: all or none)
+    depends_on_inputs: bool = False  # outputs: depends on any input
+    depends_on: tuple | None = None  # outputs: the inputs it depends on (None: all or none)
     rule: Check = field(default_factory=Check)
     model: str = PLANT
     # Model Exchange: a local variable that is the time derivative of the state
@@ -219,8 +220,7 @@ def _parse_check(p, name, raw) -> Check:
         return Check()
     if isinstance(raw, str):
         if raw not in ("finite", "positive", "nonnegative", "custom"):
-            raise DeclarationError(f"{p}: variable {name!r}: unknown check {raw!r} "
-                                   f"(one of {', '.join(CHECK_RULES)})")
+            raise DeclarationError(f"{p}: variable {name!r}: unknown check {raw!r} (one of {', '.join(CHECK_RULES)})")
         return Check(raw)
     if not isinstance(raw, dict):
         raise DeclarationError(f"{p}: variable {name!r}: check must be a rule name or a table")
@@ -229,11 +229,18 @@ def _parse_check(p, name, raw) -> Check:
         m = _INTERVAL.match(raw["interval"])
         if not m:
             raise DeclarationError(f"{p}: variable {name!r}: interval {raw['interval']!r} is not like '(-1, 1]'")
-        return Check("interval", float(m.group(2)), float(m.group(3)), m.group(1) == "(",
-                     m.group(4) == ")", raw["interval"].strip(), reason=reason)
+        return Check(
+            "interval",
+            float(m.group(2)),
+            float(m.group(3)),
+            m.group(1) == "(",
+            m.group(4) == ")",
+            raw["interval"].strip(),
+            reason=reason,
+        )
     if "choices" in raw:
         ch = raw["choices"]
-        if isinstance(ch, dict):      # { 0 = "none", 1 = "pulse", ... }
+        if isinstance(ch, dict):  # { 0 = "none", 1 = "pulse", ... }
             values = tuple(int(k) for k in ch)
             labels = tuple(str(v) for v in ch.values())
         else:
@@ -253,8 +260,13 @@ def _variables(p, raw_vars, unit_table, model_name, first_vr=0) -> list:
         if causality not in CAUSALITIES:
             raise DeclarationError(f"{p}: variable {name!r}: causality {causality!r} is not one of {CAUSALITIES}")
         vtype = v.get("type", "Real")
-        default_var = {"parameter": "fixed", "calculatedParameter": "fixed", "input": "continuous",
-                       "output": "continuous", "local": "continuous"}[causality]
+        default_var = {
+            "parameter": "fixed",
+            "calculatedParameter": "fixed",
+            "input": "continuous",
+            "output": "continuous",
+            "local": "continuous",
+        }[causality]
         variability = v.get("variability", default_var)
         if vtype == "Integer" and variability == "continuous":
             variability = "discrete"
@@ -274,13 +286,26 @@ def _variables(p, raw_vars, unit_table, model_name, first_vr=0) -> list:
         if causality == "local" and "start" in v:
             raise DeclarationError(f"{p}: local {name!r} is calculated by the model: no start value")
         dstates = v.get("depends_on_states")
-        out.append(Variable(
-            name=name, value_reference=first_vr + i, causality=causality,
-            variability=variability, type=vtype, unit=unit, start=start,
-            description=v["description"], check=rule.rule, paper=v.get("paper"),
-            depends_on_inputs=bool(v.get("depends_on_inputs", False)) or bool(dep),
-            depends_on=tuple(dep) if dep is not None else None, rule=rule, model=model_name,
-            derivative_of=der, depends_on_states=tuple(dstates) if dstates is not None else None))
+        out.append(
+            Variable(
+                name=name,
+                value_reference=first_vr + i,
+                causality=causality,
+                variability=variability,
+                type=vtype,
+                unit=unit,
+                start=start,
+                description=v["description"],
+                check=rule.rule,
+                paper=v.get("paper"),
+                depends_on_inputs=bool(v.get("depends_on_inputs", False)) or bool(dep),
+                depends_on=tuple(dep) if dep is not None else None,
+                rule=rule,
+                model=model_name,
+                derivative_of=der,
+                depends_on_states=tuple(dstates) if dstates is not None else None,
+            )
+        )
     return out
 
 
@@ -315,16 +340,19 @@ def declaration(model: str | None = None) -> Declaration:
     meta = dict(raw["model"])
     name = meta["name"]
     if p.name == DECLARATION_NAME and p.parent.name != name:
-        raise DeclarationError(f"{p}: [model] name = {name!r}, but the folder is {p.parent.name!r} "
-                               "(a model's folder is named as the model)")
+        raise DeclarationError(
+            f"{p}: [model] name = {name!r}, but the folder is {p.parent.name!r} "
+            "(a model's folder is named as the model)"
+        )
     variables = []
     if meta.get("plant_parameters"):
         # The plant's parameters first, at the plant's value references, with its
         # names, units, starts, checks and variability (a design on the plant).
         plant = declaration(PLANT)
         for v in plant.by_causality("parameter"):
-            variables.append(Variable(**{**v.__dict__, "description": f"plant parameter: {v.description}",
-                                         "model": name}))
+            variables.append(
+                Variable(**{**v.__dict__, "description": f"plant parameter: {v.description}", "model": name})
+            )
     variables += _variables(p, raw.get("variable", []), unit_table, name, first_vr=len(variables))
     names = [v.name for v in variables]
     dup = {n for n in names if names.count(n) > 1}
@@ -353,8 +381,12 @@ def _check_test(p, test: dict, variables: list) -> dict:
             if key == "inputs" and (not isinstance(value, list) or len(value) != 2):
                 raise DeclarationError(f"{p}: [test] inputs.{name} must be [a, b] (a + b sin(omega t))")
     tune = test.get("tune")
-    if tune is not None and (not isinstance(tune, list) or len(tune) != 2 or tune[0] not in by_name
-                             or by_name[tune[0]].variability != "tunable"):
+    if tune is not None and (
+        not isinstance(tune, list)
+        or len(tune) != 2
+        or tune[0] not in by_name
+        or by_name[tune[0]].variability != "tunable"
+    ):
         raise DeclarationError(f"{p}: [test] tune must be [name, value] of a tunable parameter, got {tune!r}")
     return dict(test)
 
@@ -391,6 +423,7 @@ def _check_model_exchange(p, meta: dict, variables: list) -> None:
 
 
 # ------------------------------------------------------- the plant (defaults)
+
 
 def variables(model: str | None = None) -> tuple:
     """All variables of a model (default: the plant) in value-reference order."""

@@ -7,11 +7,12 @@ package as wingflap/fmu_src/, wingflap/controllers/ and wingflap/scenarios/
 (pyproject.toml maps them).  The installed copy is used when it is there, else
 the checkout's (an editable install or a run from the source tree).
 """
+
 import os
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent
-REPO = PACKAGE.parent            # the checkout (meaningful only when running from one)
+REPO = PACKAGE.parent  # the checkout (meaningful only when running from one)
 
 
 class MissingData(FileNotFoundError):
@@ -23,7 +24,7 @@ def _data(name: str, marker: str) -> Path:
     for folder in (PACKAGE / name, REPO / name):
         if (folder / marker).exists():
             return folder
-    return PACKAGE / name        # absent: whoever needs it raises MissingData naming it
+    return PACKAGE / name  # absent: whoever needs it raises MissingData naming it
 
 
 def _fmu_src() -> Path:
@@ -45,12 +46,14 @@ SCENARIOS = _data("scenarios", ".")
 def require(folder: Path, what: str) -> Path:
     """folder, or MissingData saying the installation lacks it."""
     if not folder.is_dir():
-        raise MissingData(f"{what} not found at {folder}: this wingflap installation is incomplete "
-                          "(reinstall with `pip install wingflap` or from a checkout)")
+        raise MissingData(
+            f"{what} not found at {folder}: this wingflap installation is incomplete "
+            "(reinstall with `pip install wingflap` or from a checkout)"
+        )
     return folder
 
 
-FLAVOURS = {"native": "", "pythonfmu": "pythonfmu", "fmi3": "fmi3"}   # flavour -> subfolder of dist/
+FLAVOURS = {"native": "", "pythonfmu": "pythonfmu", "fmi3": "fmi3"}  # flavour -> subfolder of dist/
 
 
 def flavour_dir(flavour: str = "native", dist: Path | None = None) -> Path:

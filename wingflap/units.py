@@ -10,11 +10,12 @@ expressions by :func:`fmi_to_pint`: ``.`` is a product, a trailing integer an
 exponent. Angles: pint treats ``rad`` as dimensionless, so ``"3 deg"`` goes
 into a ``rad`` variable as 0.05236.
 """
+
 from __future__ import annotations
 
 import math
 import re
-from functools import lru_cache
+from functools import cache
 
 import pint
 
@@ -38,7 +39,7 @@ def fmi_to_pint(unit: str | None) -> str:
     return expr
 
 
-@lru_cache(maxsize=None)
+@cache
 def pint_unit(unit: str | None):
     """The pint unit for an FMI unit name (cached); UnitError if pint does not know it."""
     try:
@@ -90,16 +91,19 @@ def to_si(value, unit: str | None = None, V_F: float | None = None):
     except Exception as e:
         raise UnitError(f"cannot read {value!r} as a number with a unit ({e})") from None
     target = pint_unit(unit)
-    if not isinstance(q, UREG.Quantity):   # pint returns a plain number for "2.5"
+    if not isinstance(q, UREG.Quantity):  # pint returns a plain number for "2.5"
         return float(q)
     try:
         return float(q.to(target).magnitude)
     except pint.DimensionalityError:
-        raise UnitError(f"{value!r} has dimension {q.dimensionality}, the variable's unit "
-                        f"{unit or '1'!r} has {target.dimensionality}") from None
+        raise UnitError(
+            f"{value!r} has dimension {q.dimensionality}, the variable's unit "
+            f"{unit or '1'!r} has {target.dimensionality}"
+        ) from None
 
 
 # ------------------------------------------------------------ the display policy
+
 
 def unit_label(unit: str | None) -> str:
     """How a unit is written beside a number: the FMI name, '1' for dimensionless."""

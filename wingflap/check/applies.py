@@ -2,6 +2,7 @@
 which checks apply to it: a check that does not is "n/a" with a one-line
 reason, never a failure.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -12,13 +13,38 @@ from wingflap.check.tools import model_description
 
 # In the order they run.  The first three read the files only; the rest run
 # the FMU's binary.
-CHECKS = ("validate", "vdmcheck", "symbols", "host", "negative", "stepsize", "starttime", "memcheck",
-          "host[win64]", "host[aarch64-linux]", "cosim", "fmucheck", "fmusim", "crosscheck")
+CHECKS = (
+    "validate",
+    "vdmcheck",
+    "symbols",
+    "host",
+    "negative",
+    "stepsize",
+    "starttime",
+    "memcheck",
+    "host[win64]",
+    "host[aarch64-linux]",
+    "cosim",
+    "fmucheck",
+    "fmusim",
+    "crosscheck",
+)
 # The interface whose time limit a check spends (fmucheck and fmusim: each
 # interface they run; limits.Budget).
-INTERFACE_OF = {"validate": "static", "vdmcheck": "static", "symbols": "static", "host": "cs",
-                "negative": "cs", "stepsize": "cs", "starttime": "cs", "memcheck": "cs", "cosim": "cs",
-                "crosscheck": "cs", "host[win64]": "cs", "host[aarch64-linux]": "cs"}
+INTERFACE_OF = {
+    "validate": "static",
+    "vdmcheck": "static",
+    "symbols": "static",
+    "host": "cs",
+    "negative": "cs",
+    "stepsize": "cs",
+    "starttime": "cs",
+    "memcheck": "cs",
+    "cosim": "cs",
+    "crosscheck": "cs",
+    "host[win64]": "cs",
+    "host[aarch64-linux]": "cs",
+}
 # The checks with their own C program over FMI 2.0 calls (wingflap/fmi/host/fmi2_probe.c)
 FMI2_ONLY = ("negative", "starttime")
 
@@ -26,10 +52,11 @@ FMI2_ONLY = ("negative", "starttime")
 @dataclass
 class Interfaces:
     """What an FMU is, from its modelDescription.xml."""
-    fmi_version: str   # as declared: "2.0", "3.0", "1.0", ...
-    cs: bool           # declares <CoSimulation>
-    me: bool           # declares <ModelExchange>
-    se: bool = False   # declares <ScheduledExecution> (FMI 3.0)
+
+    fmi_version: str  # as declared: "2.0", "3.0", "1.0", ...
+    cs: bool  # declares <CoSimulation>
+    me: bool  # declares <ModelExchange>
+    se: bool = False  # declares <ScheduledExecution> (FMI 3.0)
 
     @property
     def major(self) -> str:
@@ -47,8 +74,12 @@ class Interfaces:
 
 
 def interfaces(md) -> Interfaces:
-    return Interfaces(str(md.fmiVersion or ""), md.coSimulation is not None, md.modelExchange is not None,
-                      getattr(md, "scheduledExecution", None) is not None)
+    return Interfaces(
+        str(md.fmiVersion or ""),
+        md.coSimulation is not None,
+        md.modelExchange is not None,
+        getattr(md, "scheduledExecution", None) is not None,
+    )
 
 
 def not_applicable(name: str, itf: Interfaces, pythonfmu: bool = False) -> str | None:
@@ -88,6 +119,7 @@ def _not_applicable_result(name: str, fmu: Path) -> Result | None:
     """The n/a Result of check ``name`` on ``fmu``, or None when it applies (or
     when modelDescription.xml cannot be read: the check then fails by itself)."""
     from wingflap.fmi.host import is_pythonfmu
+
     try:
         md = model_description(fmu)
         itf = interfaces(md)

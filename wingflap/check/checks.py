@@ -42,6 +42,7 @@ process group, killed when the limit is reached; once a run of an interface
 timed out, the remaining checks of that interface are skipped (a hanging FMU
 costs one limit per interface).  A run makes at most limits.MAX_STEPS steps.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -89,11 +90,12 @@ from wingflap.check.tools import (  # noqa: F401  (re-exported: wingflap.check.c
 )
 from wingflap.fmi.host import is_pythonfmu, python_preload_env  # noqa: F401  (also for tests/test_controllers.py)
 
-LIMIT_S = limits.DEFAULT_TIMEOUT_S   # each program run's time limit by default, s (--timeout)
+LIMIT_S = limits.DEFAULT_TIMEOUT_S  # each program run's time limit by default, s (--timeout)
 
 
 def _run_one(name: str, fmu: Path, report: Report, workdir: Path, opts: dict, budget: limits.Budget) -> Result:
     from wingflap.check import defects
+
     t = budget.timeout
     stop = opts.get("host_stop_time")
     if name == "validate":
@@ -114,6 +116,7 @@ def _run_one(name: str, fmu: Path, report: Report, workdir: Path, opts: dict, bu
         return defects.check_memcheck(fmu, workdir, timeout=t)
     if name.startswith("host["):
         from wingflap.check.cross import check_platform_host
+
         return check_platform_host(name, fmu, workdir, timeout=t)
     if name == "cosim":
         return check_cosim(fmu, timeout=t)
@@ -126,10 +129,18 @@ def _run_one(name: str, fmu: Path, report: Report, workdir: Path, opts: dict, bu
     raise ValueError(f"no check named {name!r}")
 
 
-def check_fmu(fmu: Path, skip=(), cross_check: Path | None = None,
-              vdmcheck_jar: str | None = None, workdir: Path | None = None,
-              host_stop_time: float | None = None, fmucheck: str | None = None,
-              fmusim: str | None = None, timeout: float = LIMIT_S, only=None) -> Report:
+def check_fmu(
+    fmu: Path,
+    skip=(),
+    cross_check: Path | None = None,
+    vdmcheck_jar: str | None = None,
+    workdir: Path | None = None,
+    host_stop_time: float | None = None,
+    fmucheck: str | None = None,
+    fmusim: str | None = None,
+    timeout: float = LIMIT_S,
+    only=None,
+) -> Report:
     """Run every check that applies to the FMU's FMI version and interfaces
     (the others are n/a) and is not in ``skip`` on one FMU.
 
@@ -155,14 +166,19 @@ def check_fmu(fmu: Path, skip=(), cross_check: Path | None = None,
     own_tmp = workdir is None
     workdir = Path(tempfile.mkdtemp(prefix="wingflap-check-")) if own_tmp else Path(workdir)
     budget = limits.Budget(float(timeout))
-    opts = dict(vdmcheck_jar=vdmcheck_jar, host_stop_time=host_stop_time, fmucheck=fmucheck, fmusim=fmusim,
-                cross_check=cross_check)
+    opts = dict(
+        vdmcheck_jar=vdmcheck_jar,
+        host_stop_time=host_stop_time,
+        fmucheck=fmucheck,
+        fmusim=fmusim,
+        cross_check=cross_check,
+    )
     try:
         for name in CHECKS:
             if (name == "crosscheck" and cross_check is None) or (only is not None and name not in only):
                 continue
             why = not_applicable(name, itf, python)
-            if why:     # before --skip: what the FMU is says more than what was asked
+            if why:  # before --skip: what the FMU is says more than what was asked
                 report.results.append(Result(name, "n/a", why))
                 continue
             if name in skip:
@@ -171,8 +187,9 @@ def check_fmu(fmu: Path, skip=(), cross_check: Path | None = None,
             kind = INTERFACE_OF.get(name)
             blocked = budget.blocked(kind) if kind else None
             if blocked:
-                report.results.append(Result(name, "skipped", f"not run: the {kind} interface already hit "
-                                                              f"its time limit, in {blocked}"))
+                report.results.append(
+                    Result(name, "skipped", f"not run: the {kind} interface already hit its time limit, in {blocked}")
+                )
                 continue
             t0 = time.perf_counter()
             try:
@@ -206,4 +223,3 @@ def check_all(fmus: list, jobs: int = 1, workdir: Path | None = None, **kw) -> l
     finally:
         if own_tmp:
             shutil.rmtree(top, ignore_errors=True)
-

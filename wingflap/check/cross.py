@@ -5,6 +5,7 @@ installed ("not installed" where not; n/a where the FMU carries no such
 binary).  Runs are PLATFORM_STEPS steps long (an emulated step costs 5-50x a
 native one).  Times in s.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -19,7 +20,7 @@ from wingflap.check.outcome import Result
 from wingflap.check.tools import _tail, experiment, model_description, portable_env
 from wingflap.fmi import host
 
-LIMIT_S = limits.DEFAULT_TIMEOUT_S   # each program run's time limit by default, s (--timeout)
+LIMIT_S = limits.DEFAULT_TIMEOUT_S  # each program run's time limit by default, s (--timeout)
 
 PLATFORM_CHECKS = {"host[win64]": "win64", "host[aarch64-linux]": "aarch64"}
 PLATFORM_STEPS = 200
@@ -29,6 +30,7 @@ _hosts: dict = {}
 
 def _platform(name: str):
     from wingflap.fmi import platforms
+
     return platforms.BY_NAME[PLATFORM_CHECKS[name]]
 
 
@@ -55,6 +57,7 @@ def not_applicable(name: str, fmu: Path) -> str | None:
 
 def _host_binary(p, version: str) -> Path:
     from wingflap.fmi import platforms
+
     with _lock:
         key = (p.name, version)
         if key not in _hosts or not _hosts[key].exists():
@@ -66,6 +69,7 @@ def _host_binary(p, version: str) -> Path:
 
 def check_platform_host(name: str, fmu: Path, workdir: Path, timeout: float = LIMIT_S) -> Result:
     from wingflap.fmi import platforms
+
     why = not_applicable(name, fmu)
     if why:
         return Result(name, "n/a", why)
@@ -79,11 +83,12 @@ def check_platform_host(name: str, fmu: Path, workdir: Path, timeout: float = LI
     stop = min(stop, start + PLATFORM_STEPS * step)
     try:
         unpacked = host.unzip(fmu, Path(workdir) / f"{p.name}-{Path(fmu).stem}")
-        spec = host.spec_text(unpacked, md, start=start, stop=stop, step=step, state=None, wiggle=True,
-                              rounds=2, instances=1, together=2)
+        spec = host.spec_text(
+            unpacked, md, start=start, stop=stop, step=step, state=None, wiggle=True, rounds=2, instances=1, together=2
+        )
         progress = unpacked / "host.progress"
         text = platforms.platform_spec(spec, unpacked, p)
-        if p is not platforms.WIN64:       # the Windows host keeps no progress file
+        if p is not platforms.WIN64:  # the Windows host keeps no progress file
             text += f"progress {progress}\n"
         spec_file = unpacked / "host.spec"
         spec_file.write_text(text)
@@ -92,17 +97,26 @@ def check_platform_host(name: str, fmu: Path, workdir: Path, timeout: float = LI
         return Result(name, "not installed" if "compiler" in str(e) else "fail", str(e))
     except (OSError, ValueError, RuntimeError, zipfile.BadZipFile) as e:
         return Result(name, "fail", str(e))
-    r = limits.run([*p.runner, binary, platforms.host_path(spec_file, p)], timeout=timeout,
-                   env=p.env(portable_env()), what=f"the {p.name} C host under {Path(p.runner[0]).name}",
-                   progress=progress)
+    r = limits.run(
+        [*p.runner, binary, platforms.host_path(spec_file, p)],
+        timeout=timeout,
+        env=p.env(portable_env()),
+        what=f"the {p.name} C host under {Path(p.runner[0]).name}",
+        progress=progress,
+    )
     out = r.stdout.replace("\r\n", "\n")
     _, checks, failures, _ = host.parse(out)
     n = sum(line.startswith("ok ") for line in out.splitlines())
     lines = out.strip().splitlines()
     if r.returncode == 0 and lines and lines[-1].startswith("PASS"):
-        return Result(name, "pass", f"C host (FMI {version}) for {p.name} under {Path(p.runner[0]).name}: "
-                                    f"{n} checks passed ({len(checks)} bit-exact comparisons), "
-                                    f"{int(round((stop - start) / step))} steps a run")
+        return Result(
+            name,
+            "pass",
+            f"C host (FMI {version}) for {p.name} under {Path(p.runner[0]).name}: "
+            f"{n} checks passed ({len(checks)} bit-exact comparisons), "
+            f"{int(round((stop - start) / step))} steps a run",
+        )
     how = f"signal {-r.returncode}" if r.returncode < 0 else f"exit status {r.returncode}"
-    return Result(name, "fail", "\n".join([f"the {p.name} C host: {how}", *failures[:10], *lines[-1:],
-                                           _tail(r.stderr, 8)]))
+    return Result(
+        name, "fail", "\n".join([f"the {p.name} C host: {how}", *failures[:10], *lines[-1:], _tail(r.stderr, 8)])
+    )

@@ -4,6 +4,7 @@ size ignored, fmi2SetupExperiment's startTime ignored, forbidden calls
 accepted, memory errors and leaks.  Each returns a Result; every program runs
 under limits.run.  Times in s.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -23,14 +24,14 @@ from wingflap.check.tools import _tail, experiment, model_description, portable_
 from wingflap.fmi import host
 from wingflap.fmi.host import is_pythonfmu, python_preload_env
 
-LIMIT_S = limits.DEFAULT_TIMEOUT_S   # each program run's time limit by default, s (--timeout)
+LIMIT_S = limits.DEFAULT_TIMEOUT_S  # each program run's time limit by default, s (--timeout)
 
 PROBE_SOURCE = Path(host.__file__).resolve().with_name("fmi2_probe.c")
 # What a linker adds to every shared library's dynamic symbol table (GNU ld, older
 # binutils): not the FMU's own
 LINKER_SYMBOLS = {"_init", "_fini", "_edata", "_end", "__bss_start", "_DYNAMIC", "_GLOBAL_OFFSET_TABLE_"}
-STEPSIZE_STEPS = 200     # steps of the first run of the stepsize check
-MEMCHECK_STEPS = 100     # steps of each run under valgrind (~30x slower)
+STEPSIZE_STEPS = 200  # steps of the first run of the stepsize check
+MEMCHECK_STEPS = 100  # steps of each run under valgrind (~30x slower)
 
 _probe_lock = threading.Lock()
 _probe_binary: list = []
@@ -46,6 +47,7 @@ def _unpack(fmu: Path, workdir: Path, tag: str) -> Path:
 
 # ----------------------------------------------------------------- symbols
 
+
 def exported_symbols(binary: Path, timeout: float = LIMIT_S) -> list:
     """The global symbols a binary defines: ELF (any architecture) from readelf
     --dyn-syms, a PE DLL from its export table (x86_64-w64-mingw32-objdump -p).
@@ -59,15 +61,21 @@ def exported_symbols(binary: Path, timeout: float = LIMIT_S) -> list:
         for line in p.stdout.splitlines():
             parts = line.split()
             # Num: Value Size Type Bind Vis Ndx Name
-            if len(parts) >= 8 and parts[0].rstrip(":").isdigit() and parts[6] != "UND" \
-                    and parts[4] in ("GLOBAL", "WEAK", "GNU_UNIQUE") and parts[3] != "SECTION":
+            if (
+                len(parts) >= 8
+                and parts[0].rstrip(":").isdigit()
+                and parts[6] != "UND"
+                and parts[4] in ("GLOBAL", "WEAK", "GNU_UNIQUE")
+                and parts[3] != "SECTION"
+            ):
                 names.append(parts[7].split("@")[0])
         return names
     if head[:2] == b"MZ":
         tool = shutil.which("x86_64-w64-mingw32-objdump") or shutil.which("objdump")
         if not tool:
-            raise FileNotFoundError("x86_64-w64-mingw32-objdump is not installed: "
-                                    "apt install binutils-mingw-w64-x86-64")
+            raise FileNotFoundError(
+                "x86_64-w64-mingw32-objdump is not installed: apt install binutils-mingw-w64-x86-64"
+            )
         p = limits.run([tool, "-p", binary], timeout=timeout, what="objdump -p")
         table = p.stdout.split("[Ordinal/Name Pointer] Table", 1)
         if len(table) < 2:
@@ -87,8 +95,11 @@ def check_symbols(fmu: Path, workdir: Path, timeout: float = LIMIT_S) -> Result:
     exports fmi2* / fmi3* functions only: any other global symbol can clash
     with the importer's own (FMI 2.0 2.1.1; FMI 3.0 2.2.1)."""
     md = model_description(fmu)
-    ids = {x.modelIdentifier for x in (md.coSimulation, md.modelExchange, getattr(md, "scheduledExecution", None))
-           if x is not None}
+    ids = {
+        x.modelIdentifier
+        for x in (md.coSimulation, md.modelExchange, getattr(md, "scheduledExecution", None))
+        if x is not None
+    }
     checked, bad, unread = [], [], []
     with zipfile.ZipFile(fmu) as zf, tempfile.TemporaryDirectory(dir=workdir) as tmp:
         for name in zf.namelist():
@@ -112,8 +123,17 @@ def check_symbols(fmu: Path, workdir: Path, timeout: float = LIMIT_S) -> Result:
                 shown = ", ".join(extra[:12]) + (f" and {len(extra) - 12} more" if len(extra) > 12 else "")
                 bad.append(f"{parts[1]}/{parts[2]} exports {len(extra)} global symbol(s) beyond fmi2*/fmi3*: {shown}")
     if bad:
-        return Result("symbols", "fail", "\n".join(bad + ["(a host that loads it can get these instead of its own; "
-                                                          "hide them: -fvisibility=hidden, a version script)"]))
+        return Result(
+            "symbols",
+            "fail",
+            "\n".join(
+                bad
+                + [
+                    "(a host that loads it can get these instead of its own; "
+                    "hide them: -fvisibility=hidden, a version script)"
+                ]
+            ),
+        )
     if not checked:
         if unread:
             return Result("symbols", "not installed", "; ".join(unread))
@@ -123,6 +143,7 @@ def check_symbols(fmu: Path, workdir: Path, timeout: float = LIMIT_S) -> Result:
 
 
 # ---------------------------------------------------------------- negative
+
 
 def build_probe() -> Path:
     """fmi2_probe.c compiled with the system cc (once per process)."""
@@ -141,8 +162,13 @@ def probe_spec(unpacked: Path, md, progress: Path) -> str:
     lib = unpacked / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
     if not lib.is_file():
         raise FileNotFoundError(f"no linux64 binary binaries/linux64/{lib.name}")
-    lines = [f"library {lib}", f"guid {md.guid}", f"resources {(unpacked / 'resources').as_uri()}/",
-             f"time {start!r} {stop!r} {step!r}", f"progress {progress}"]
+    lines = [
+        f"library {lib}",
+        f"guid {md.guid}",
+        f"resources {(unpacked / 'resources').as_uri()}/",
+        f"time {start!r} {stop!r} {step!r}",
+        f"progress {progress}",
+    ]
     code = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B"}
     # an output that is also a continuous state is left out: the Reference-FMUs
     # (Dahlquist, VanDerPol) accept fmi2SetReal on those, ME and CS sharing the state
@@ -195,10 +221,12 @@ def check_negative(fmu: Path, workdir: Path, timeout: float = LIMIT_S) -> Result
     na = [": ".join(ln[3:].split(" ", 1)) for ln in lines if ln.startswith("NA")]
     tail = ("; not tried: " + "; ".join(na)) if na else ""
     if failed:
-        return Result("negative", "fail", "\n".join(failed) + (f"\n(refused as it must: {', '.join(passed)})"
-                                                               if passed else ""))
-    return Result("negative", "pass", f"{len(passed)} forbidden calls refused with fmi2Error: "
-                                      f"{', '.join(passed)}{tail}")
+        return Result(
+            "negative", "fail", "\n".join(failed) + (f"\n(refused as it must: {', '.join(passed)})" if passed else "")
+        )
+    return Result(
+        "negative", "pass", f"{len(passed)} forbidden calls refused with fmi2Error: {', '.join(passed)}{tail}"
+    )
 
 
 def check_starttime(fmu: Path, workdir: Path, timeout: float = LIMIT_S) -> Result:
@@ -217,23 +245,40 @@ def check_starttime(fmu: Path, workdir: Path, timeout: float = LIMIT_S) -> Resul
 
 # ---------------------------------------------------------------- stepsize
 
+
 def _host_rows(fmu: Path, workdir: Path, md, step: float, stop: float, timeout: float, tag: str):
     """(rows (t, outputs...), host result) of one C-host run at ``step`` with constant inputs."""
     unpacked = _unpack(fmu, workdir, tag)
     start = experiment(md)[0]
     progress = unpacked / "host.progress"
     spec = unpacked / "host.spec"
-    spec.write_text(host.spec_text(unpacked, md, start=start, stop=stop, step=step, state=False, wiggle=False,
-                                   rounds=1, instances=1, together=0, every=1) + f"progress {progress}\n")
+    spec.write_text(
+        host.spec_text(
+            unpacked,
+            md,
+            start=start,
+            stop=stop,
+            step=step,
+            state=False,
+            wiggle=False,
+            rounds=1,
+            instances=1,
+            together=0,
+            every=1,
+        )
+        + f"progress {progress}\n"
+    )
     from wingflap.check.runs import build_host
+
     binary = build_host(workdir, host.fmi_major(md))
-    p = limits.run([binary, spec], timeout=timeout, env=_env(md), what=f"the C host at h = {step:g} s",
-                   progress=progress)
+    p = limits.run(
+        [binary, spec], timeout=timeout, env=_env(md), what=f"the C host at h = {step:g} s", progress=progress
+    )
     rows, _, failures, _ = host.parse(p.stdout)
     table = rows.get((0, 0, 0))
     if table is None or not len(table):
         return None, failures or [_tail(p.stdout + p.stderr, 5)]
-    _, last = np.unique(table[::-1, 0], return_index=True)     # an early end repeats rows: keep the last
+    _, last = np.unique(table[::-1, 0], return_index=True)  # an early end repeats rows: keep the last
     table = table[::-1][last]
     return table, failures
 
@@ -253,7 +298,7 @@ def check_stepsize(fmu: Path, workdir: Path, timeout: float = LIMIT_S) -> Result
     start, stop, h = experiment(md)
     stop = min(stop, start + STEPSIZE_STEPS * h)
     try:
-        runs = [_host_rows(fmu, workdir, md, h / 2 ** k, stop, timeout, f"step{k}") for k in range(3)]
+        runs = [_host_rows(fmu, workdir, md, h / 2**k, stop, timeout, f"step{k}") for k in range(3)]
     except FileNotFoundError as e:
         return Result("stepsize", "not installed", f"{e} (apt install gcc)")
     except (OSError, ValueError, RuntimeError, zipfile.BadZipFile) as e:
@@ -271,11 +316,15 @@ def check_stepsize(fmu: Path, workdir: Path, timeout: float = LIMIT_S) -> Result
         idx = np.searchsorted(table[:, 0], t - 1e-9 * h)
         ok = (idx < len(table)) & (np.abs(table[np.minimum(idx, len(table) - 1), 0] - t) <= 1e-6 * h)
         return table[np.minimum(idx, len(table) - 1), 1:], ok
+
     ya, _ = at(a, ta)
     yb, okb = at(b, ta)
     if not okb.all():
-        return Result("stepsize", "fail", f"the run at h/2 = {h / 2:g} s has no output at some of the points "
-                                          f"of the run at h = {h:g} s")
+        return Result(
+            "stepsize",
+            "fail",
+            f"the run at h/2 = {h / 2:g} s has no output at some of the points of the run at h = {h:g} s",
+        )
     scale = np.maximum(np.nanmax(np.abs(ya), axis=0), 1e-300)
     e1 = np.nanmax(np.abs(ya - yb), axis=0)
     if c is not None:
@@ -290,17 +339,25 @@ def check_stepsize(fmu: Path, workdir: Path, timeout: float = LIMIT_S) -> Result
     if bad:
         j = bad[0]
         k = int(np.nanargmax(np.abs(ya[:, j] - yb[:, j])))
-        return Result("stepsize", "fail",
-                      f"{len(bad)} output(s) depend on the communication step beyond the model's accuracy: "
-                      f"{names[j] if j < len(names) else j} = {ya[k, j]:.6g} at t = {ta[k]:g} s with h = {h:g} s, "
-                      f"{yb[k, j]:.6g} with h/2 (difference {e1[j]:.3g}, {e1[j] / scale[j]:.2g} of its range; "
-                      f"h/2 to h/4: {e2[j]:.3g}): fmi2DoStep ignores communicationStepSize?")
+        return Result(
+            "stepsize",
+            "fail",
+            f"{len(bad)} output(s) depend on the communication step beyond the model's accuracy: "
+            f"{names[j] if j < len(names) else j} = {ya[k, j]:.6g} at t = {ta[k]:g} s with h = {h:g} s, "
+            f"{yb[k, j]:.6g} with h/2 (difference {e1[j]:.3g}, {e1[j] / scale[j]:.2g} of its range; "
+            f"h/2 to h/4: {e2[j]:.3g}): fmi2DoStep ignores communicationStepSize?",
+        )
     worst = float(np.max(e1 / scale)) if len(e1) else 0.0
-    return Result("stepsize", "pass", f"{n} shared points to t = {span:g} s: h and h/2 agree to {worst:.2g} of "
-                                      f"each output's range (or converge with h/4)")
+    return Result(
+        "stepsize",
+        "pass",
+        f"{n} shared points to t = {span:g} s: h and h/2 agree to {worst:.2g} of "
+        f"each output's range (or converge with h/4)",
+    )
 
 
 # ---------------------------------------------------------------- memcheck
+
 
 def _valgrind_errors(log: str) -> list:
     """Each error of a valgrind log as its block of lines (what, then where),
@@ -312,9 +369,12 @@ def _valgrind_errors(log: str) -> list:
             if cur:
                 blocks.append("\n".join(cur))
             cur = []
-        elif cur or re.match(r"(Invalid |Conditional jump|Use of uninitialised|Mismatched free|"
-                              r"Syscall param|Source and destination|[\d,]+ (\([\d,]+ direct, [\d,]+ indirect\) )?"
-                              r"bytes in [\d,]+ blocks are definitely lost)", text):
+        elif cur or re.match(
+            r"(Invalid |Conditional jump|Use of uninitialised|Mismatched free|"
+            r"Syscall param|Source and destination|[\d,]+ (\([\d,]+ direct, [\d,]+ indirect\) )?"
+            r"bytes in [\d,]+ blocks are definitely lost)",
+            text,
+        ):
             cur.append(text.rstrip())
     if cur:
         blocks.append("\n".join(cur))
@@ -337,27 +397,53 @@ def check_memcheck(fmu: Path, workdir: Path, timeout: float = LIMIT_S) -> Result
     try:
         unpacked = _unpack(fmu, workdir, "memcheck")
         progress, spec, log = unpacked / "host.progress", unpacked / "host.spec", unpacked / "valgrind.log"
-        spec.write_text(host.spec_text(unpacked, md, start=start, stop=stop, step=h, state=None, wiggle=True,
-                                       rounds=1, instances=1,
-                                       together=2) + f"progress {progress}\n")
+        spec.write_text(
+            host.spec_text(
+                unpacked, md, start=start, stop=stop, step=h, state=None, wiggle=True, rounds=1, instances=1, together=2
+            )
+            + f"progress {progress}\n"
+        )
         from wingflap.check.runs import build_host
+
         binary = build_host(workdir, host.fmi_major(md))
     except FileNotFoundError as e:
         return Result("memcheck", "fail" if "binary" in str(e) else "not installed", str(e))
     except (OSError, ValueError, RuntimeError, zipfile.BadZipFile) as e:
         return Result("memcheck", "fail", str(e))
-    cmd = [valgrind, "--tool=memcheck", "--error-exitcode=99", "--leak-check=full", "--show-leak-kinds=definite",
-           "--errors-for-leak-kinds=definite", "--num-callers=12", f"--log-file={log}", binary, spec]
+    cmd = [
+        valgrind,
+        "--tool=memcheck",
+        "--error-exitcode=99",
+        "--leak-check=full",
+        "--show-leak-kinds=definite",
+        "--errors-for-leak-kinds=definite",
+        "--num-callers=12",
+        f"--log-file={log}",
+        binary,
+        spec,
+    ]
     p = limits.run(cmd, timeout=timeout, env=_env(md), what="the C host under valgrind", progress=progress)
     text = log.read_text(errors="replace") if log.is_file() else ""
     summary = re.search(r"ERROR SUMMARY: (\d+) errors", text)
     lost = re.search(r"definitely lost: ([\d,]+) bytes in ([\d,]+) blocks", text)
     if p.returncode == 99 or (summary and summary.group(1) != "0"):
-        return Result("memcheck", "fail", f"valgrind memcheck: {summary.group(1) if summary else '?'} error(s)"
-                      + (f", definitely lost {lost.group(1)} bytes in {lost.group(2)} blocks" if lost else "")
-                      + "\n" + "\n".join("\n".join(b.splitlines()[:8]) for b in _valgrind_errors(text)[:2]))
+        return Result(
+            "memcheck",
+            "fail",
+            f"valgrind memcheck: {summary.group(1) if summary else '?'} error(s)"
+            + (f", definitely lost {lost.group(1)} bytes in {lost.group(2)} blocks" if lost else "")
+            + "\n"
+            + "\n".join("\n".join(b.splitlines()[:8]) for b in _valgrind_errors(text)[:2]),
+        )
     if p.returncode != 0:
-        return Result("memcheck", "fail", f"the C host under valgrind: exit status {p.returncode}\n"
-                                          f"{_tail(p.stdout, 5)}\n{_tail(text, 10)}")
-    return Result("memcheck", "pass", f"valgrind memcheck: 0 errors, nothing definitely lost "
-                                      f"({MEMCHECK_STEPS} steps a run, rounds with state and reset, 2 instances)")
+        return Result(
+            "memcheck",
+            "fail",
+            f"the C host under valgrind: exit status {p.returncode}\n{_tail(p.stdout, 5)}\n{_tail(text, 10)}",
+        )
+    return Result(
+        "memcheck",
+        "pass",
+        f"valgrind memcheck: 0 errors, nothing definitely lost "
+        f"({MEMCHECK_STEPS} steps a run, rounds with state and reset, 2 instances)",
+    )

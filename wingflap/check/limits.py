@@ -7,6 +7,7 @@ A hanging FMU costs one limit per FMU interface: the checker keeps a
 "static" for the modelDescription checks) timed out, the remaining checks of
 that interface are skipped, naming the one that hit it.  Times in s.
 """
+
 from __future__ import annotations
 
 import os
@@ -40,13 +41,28 @@ class Timeout(Exception):
         return f"{self.what} did not finish in {self.seconds:g} s (killed)"
 
 
-def run(cmd: list, *, timeout: float, env: dict | None = None, what: str | None = None,
-        progress: Path | None = None, cwd: Path | None = None) -> subprocess.CompletedProcess:
+def run(
+    cmd: list,
+    *,
+    timeout: float,
+    env: dict | None = None,
+    what: str | None = None,
+    progress: Path | None = None,
+    cwd: Path | None = None,
+) -> subprocess.CompletedProcess:
     """subprocess.run(cmd, capture_output, text) in a new process group, killed
     (the whole group: what it started too) after timeout s, raising Timeout;
     progress: a file the program overwrites with the call it is in."""
-    p = subprocess.Popen([str(c) for c in cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         errors="replace", env=env, cwd=cwd, start_new_session=True)
+    p = subprocess.Popen(
+        [str(c) for c in cmd],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        errors="replace",
+        env=env,
+        cwd=cwd,
+        start_new_session=True,
+    )
     try:
         out, err = p.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -56,7 +72,7 @@ def run(cmd: list, *, timeout: float, env: dict | None = None, what: str | None 
             pass
         p.communicate()
         raise Timeout(what or Path(str(cmd[0])).name, timeout, last_call(progress)) from None
-    except BaseException:       # Ctrl-C: nothing started here outlives the checker
+    except BaseException:  # Ctrl-C: nothing started here outlives the checker
         try:
             os.killpg(p.pid, signal.SIGKILL)
         except ProcessLookupError:
@@ -86,8 +102,9 @@ def bounded_stop(start: float, stop: float, step: float) -> tuple[float, bool]:
 @dataclass
 class Budget:
     """Which interfaces of one FMU have already cost a time limit."""
+
     timeout: float = DEFAULT_TIMEOUT_S
-    spent: dict = field(default_factory=dict)     # interface -> the check that hit the limit
+    spent: dict = field(default_factory=dict)  # interface -> the check that hit the limit
     lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def blocked(self, interface: str) -> str | None:

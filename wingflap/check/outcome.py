@@ -2,6 +2,7 @@
 document, JUnit XML (a testsuite per FMU, a testcase per check) and GitHub
 Actions annotations.  Times in s.
 """
+
 from __future__ import annotations
 
 import json
@@ -30,6 +31,7 @@ class Result:
 class Policy:
     """Which results fail a run besides "fail": skip: checks left out on
     purpose; require: checks whose tool must be there; strict: every check."""
+
     skip: tuple = ()
     require: tuple = ()
     strict: bool = False
@@ -49,9 +51,9 @@ class Report:
     fmu: str
     model: str = ""
     results: list = field(default_factory=list)
-    fmi_version: str = ""     # modelDescription.xml's fmiVersion
-    interfaces: list = field(default_factory=list)   # "cs", "me", "se"
-    seconds: float = 0.0      # wall time of every check of this FMU
+    fmi_version: str = ""  # modelDescription.xml's fmiVersion
+    interfaces: list = field(default_factory=list)  # "cs", "me", "se"
+    seconds: float = 0.0  # wall time of every check of this FMU
 
     def ok(self, skip=(), policy: Policy | None = None) -> bool:
         policy = policy or Policy(tuple(skip))
@@ -65,8 +67,10 @@ def interfaces_label(report: Report) -> str:
 
 
 def format_report(report: Report, skip=(), policy: Policy | None = None) -> str:
-    head = (f"{'PASS' if report.ok(skip, policy) else 'FAIL'}  {report.model or '?'}  "
-            f"({interfaces_label(report)})  {report.fmu}  [{report.seconds:.1f} s]")
+    head = (
+        f"{'PASS' if report.ok(skip, policy) else 'FAIL'}  {report.model or '?'}  "
+        f"({interfaces_label(report)})  {report.fmu}  [{report.seconds:.1f} s]"
+    )
     lines = [head]
     for r in report.results:
         detail = r.detail.strip().splitlines() or [""]
@@ -76,11 +80,24 @@ def format_report(report: Report, skip=(), policy: Policy | None = None) -> str:
 
 
 def json_document(reports: list, policy: Policy) -> str:
-    doc = {"ok": all(r.ok(policy=policy) for r in reports), "skip": list(policy.skip),
-           "require": list(policy.require), "strict": policy.strict,
-           "fmus": [dict(fmu=r.fmu, model=r.model, fmi_version=r.fmi_version, interfaces=r.interfaces,
-                         ok=r.ok(policy=policy), seconds=r.seconds, checks=[asdict(x) for x in r.results])
-                    for r in reports]}
+    doc = {
+        "ok": all(r.ok(policy=policy) for r in reports),
+        "skip": list(policy.skip),
+        "require": list(policy.require),
+        "strict": policy.strict,
+        "fmus": [
+            dict(
+                fmu=r.fmu,
+                model=r.model,
+                fmi_version=r.fmi_version,
+                interfaces=r.interfaces,
+                ok=r.ok(policy=policy),
+                seconds=r.seconds,
+                checks=[asdict(x) for x in r.results],
+            )
+            for r in reports
+        ],
+    }
     return json.dumps(doc, indent=2)
 
 
@@ -101,18 +118,35 @@ def junit_xml(reports: list, policy: Policy) -> bytes:
     for i, rep in enumerate(reports):
         failures = sum(policy.fails(r) for r in rep.results)
         skipped = sum(not policy.fails(r) and r.status != "pass" for r in rep.results)
-        suite = ET.SubElement(root, "testsuite", name=f"{rep.model or '?'} ({rep.fmu})",
-                              tests=str(len(rep.results)), failures=str(failures), errors="0",
-                              skipped=str(skipped), time=f"{rep.seconds:.3f}", timestamp=stamp,
-                              hostname=socket.gethostname() or "localhost", id=str(i),
-                              package="wingflap.check")
+        suite = ET.SubElement(
+            root,
+            "testsuite",
+            name=f"{rep.model or '?'} ({rep.fmu})",
+            tests=str(len(rep.results)),
+            failures=str(failures),
+            errors="0",
+            skipped=str(skipped),
+            time=f"{rep.seconds:.3f}",
+            timestamp=stamp,
+            hostname=socket.gethostname() or "localhost",
+            id=str(i),
+            package="wingflap.check",
+        )
         props = ET.SubElement(suite, "properties")
-        for name, value in (("fmu", rep.fmu), ("fmiVersion", rep.fmi_version),
-                            ("interfaces", ",".join(rep.interfaces))):
+        for name, value in (
+            ("fmu", rep.fmu),
+            ("fmiVersion", rep.fmi_version),
+            ("interfaces", ",".join(rep.interfaces)),
+        ):
             ET.SubElement(props, "property", name=name, value=_xml_text(value))
         for r in rep.results:
-            case = ET.SubElement(suite, "testcase", name=r.check,
-                                 classname=f"wingflap.check.{rep.model or 'unknown'}", time=f"{r.seconds:.3f}")
+            case = ET.SubElement(
+                suite,
+                "testcase",
+                name=r.check,
+                classname=f"wingflap.check.{rep.model or 'unknown'}",
+                time=f"{r.seconds:.3f}",
+            )
             first = _xml_text((r.detail.strip().splitlines() or [r.status])[0])
             if policy.fails(r):
                 node = ET.SubElement(case, "failure", message=first, type=r.status)

@@ -4,6 +4,7 @@ and the cross-check folders (wingflap.check.checks runs them; each returns a
 Result).  Every program runs under limits.run: its own process group, killed
 at the time limit.  Times in s.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -35,24 +36,36 @@ from wingflap.fmi import host
 from wingflap.fmi.host import is_pythonfmu, python_preload_env
 
 VDMCHECK_VERSION = "1.1.3"
-LIMIT_S = limits.DEFAULT_TIMEOUT_S   # each program run's time limit by default, s (--timeout)
+LIMIT_S = limits.DEFAULT_TIMEOUT_S  # each program run's time limit by default, s (--timeout)
 VDMCHECK_FETCH = Path(__file__).parents[1] / "fmi" / "host" / "vdmcheck.sh"  # package data: works after pip install
 
 
-def host_spec(fmu_dir: Path, md, stop_time: float | None = None, start: float | None = None,
-              step: float | None = None) -> str:
+def host_spec(
+    fmu_dir: Path, md, stop_time: float | None = None, start: float | None = None, step: float | None = None
+) -> str:
     """The spec file of the C host (wingflap/fmi/host/fmi2_host.c) for an unpacked FMU.
 
     The check's sequence: two rounds in one process (never reloaded), FMU-state
     round trips as far as claimed, Real inputs wiggled, then one instance alone
     and two at once.  stop_time: instead of the default experiment's (tests use
     a short run)."""
-    return host.spec_text(fmu_dir, md, start=start, stop=stop_time, step=step, state=None, wiggle=True,
-                          rounds=2, instances=1, together=2, reload=False)
+    return host.spec_text(
+        fmu_dir,
+        md,
+        start=start,
+        stop=stop_time,
+        step=step,
+        state=None,
+        wiggle=True,
+        rounds=2,
+        instances=1,
+        together=2,
+        reload=False,
+    )
 
 
-_host_binaries: dict = {}    # FMI version -> compiled host
-_host_lock = threading.Lock()   # --jobs: one compile per version
+_host_binaries: dict = {}  # FMI version -> compiled host
+_host_lock = threading.Lock()  # --jobs: one compile per version
 
 
 def build_host(workdir: Path, fmi_version: str = "2.0") -> Path:
@@ -80,8 +93,10 @@ def _build_host(workdir: Path, fmi_version: str) -> Path:
 
 # ------------------------------------------------------------------- checks
 
+
 def check_validate(fmu: Path) -> Result:
     from fmpy.validation import validate_fmu
+
     try:
         problems = validate_fmu(str(fmu))
     except Exception as e:  # a broken archive is a failure, not a crash
@@ -99,8 +114,10 @@ def find_vdmcheck(jar: str | None = None, fetch: bool = True) -> Path:
         if not Path(jar).is_file():
             raise FileNotFoundError(f"VDMCheck2 jar {jar} does not exist")
         return Path(jar)
-    cache = Path(os.environ.get("VDMCHECK_CACHE")
-                 or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wingflap")
+    cache = Path(
+        os.environ.get("VDMCHECK_CACHE")
+        or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wingflap"
+    )
     cached = cache / f"vdmcheck-{VDMCHECK_VERSION}" / "vdmcheck2.jar"
     if cached.is_file():
         return cached
@@ -109,8 +126,10 @@ def find_vdmcheck(jar: str | None = None, fetch: bool = True) -> Path:
     if not VDMCHECK_FETCH.is_file():
         raise FileNotFoundError(f"no VDMCheck2 jar at {cached}; pass --vdmcheck-jar or set VDMCHECK_JAR")
     if not shutil.which("mvn"):
-        raise NotInstalled(f"VDMCheck2 is not installed: no jar at {cached} and no mvn to fetch it from "
-                           f"Maven Central (apt install maven, or --vdmcheck-jar JAR / $VDMCHECK_JAR)")
+        raise NotInstalled(
+            f"VDMCheck2 is not installed: no jar at {cached} and no mvn to fetch it from "
+            f"Maven Central (apt install maven, or --vdmcheck-jar JAR / $VDMCHECK_JAR)"
+        )
     p = subprocess.run(["bash", str(VDMCHECK_FETCH)], capture_output=True, text=True, timeout=600)
     if p.returncode or not p.stdout.strip():
         raise FileNotFoundError(f"fetching VDMCheck2 failed: {_tail(p.stderr, 5)}")
@@ -122,8 +141,9 @@ def vdmcheck_command(fmu: Path, jar: str | None = None) -> list:
     jar and no mvn to fetch it) or FileNotFoundError (a jar given that does not
     exist, a fetch that failed) says why it cannot run."""
     if not shutil.which("java"):
-        raise NotInstalled("java is not installed (VDMCheck2 runs on Java 11 or later: "
-                           "apt install default-jre-headless)")
+        raise NotInstalled(
+            "java is not installed (VDMCheck2 runs on Java 11 or later: apt install default-jre-headless)"
+        )
     return ["java", "-jar", str(find_vdmcheck(jar)), str(Path(fmu).resolve())]
 
 
@@ -181,14 +201,17 @@ def check_host(fmu: Path, workdir: Path, stop_time: float | None = None, timeout
     n = sum(line.startswith("ok ") for line in r.stdout.splitlines())
     if r.ok:
         recipe = " (pythonfmu preload recipe, _Exit at the end)" if is_pythonfmu(md) else ""
-        return Result("host", "pass", f"{name}{recipe}: {n} checks passed "
-                                      f"({len(r.checks)} of them bit-exact comparisons)")
+        return Result(
+            "host", "pass", f"{name}{recipe}: {n} checks passed ({len(r.checks)} of them bit-exact comparisons)"
+        )
     free = "fmi3FreeInstance" if version == "3.0" else "fmi2FreeInstance"
     if r.returncode < 0 and r.passed:
         # Every FMI call passed; the crash is in library teardown at exit
         # (seen with pythonfmu: Py_FinalizeEx runs from a static destructor).
-        why = (f"every FMI check passed ({n}), then the {name} died at process exit "
-               f"with signal {-r.returncode} (in library teardown, after {free})")
+        why = (
+            f"every FMI check passed ({n}), then the {name} died at process exit "
+            f"with signal {-r.returncode} (in library teardown, after {free})"
+        )
     elif r.returncode < 0:
         why = f"the {name} died with signal {-r.returncode}"
     else:
@@ -196,7 +219,7 @@ def check_host(fmu: Path, workdir: Path, stop_time: float | None = None, timeout
     failed = [c for c, ok in r.checks.items() if not ok]
     if failed:
         why += f"; failed: {', '.join(failed)}"
-    last = r.stdout.strip().splitlines()[-1:]   # the host's verdict, or why it could not start
+    last = r.stdout.strip().splitlines()[-1:]  # the host's verdict, or why it could not start
     return Result("host", "fail", "\n".join([why] + r.failures[:20] + last + [_tail(r.stderr, 10)]))
 
 
@@ -237,8 +260,12 @@ def check_cosim(fmu: Path, timeout: float = LIMIT_S) -> Result:
     step = float(de.stepSize) if de and de.stepSize else 1e-3
     # a native FMU must load without the pythonfmu recipe's variables
     env = None if is_pythonfmu(md) else portable_env()
-    p = limits.run([sys.executable, "-c", COSIM_CHILD, str(Path(fmu).resolve()), repr(step), "10"],
-                   timeout=timeout, env=env, what="libcosimpy (10 steps)")
+    p = limits.run(
+        [sys.executable, "-c", COSIM_CHILD, str(Path(fmu).resolve()), repr(step), "10"],
+        timeout=timeout,
+        env=env,
+        what="libcosimpy (10 steps)",
+    )
     if p.returncode == 0:
         return Result("cosim", "pass", "libcosimpy: " + p.stdout.strip().splitlines()[-1])
     why = f"signal {-p.returncode}" if p.returncode < 0 else f"exit status {p.returncode}"
@@ -249,8 +276,10 @@ def _why_not_portable(fmu: Path) -> str:
     """A hint for a failure of a third-party host: pythonfmu FMUs cannot load there."""
     try:
         if is_pythonfmu(model_description(fmu)):
-            return ("\n(a pythonfmu FMU: its binary uses libpython without linking it, so a host "
-                    "without the preload recipe cannot load it; the native flavour can)")
+            return (
+                "\n(a pythonfmu FMU: its binary uses libpython without linking it, so a host "
+                "without the preload recipe cannot load it; the native flavour can)"
+            )
     except Exception:
         pass
     return ""
@@ -290,8 +319,7 @@ def _run_interfaces(check: str, fmu: Path, runs, budget: limits.Budget | None = 
     return Result(check, "fail", "\n".join([detail, *shown]) + _why_not_portable(fmu))
 
 
-def _each_interface(name: str, fmu: Path, tool: str | None, run, label,
-                    budget: limits.Budget | None = None) -> Result:
+def _each_interface(name: str, fmu: Path, tool: str | None, run, label, budget: limits.Budget | None = None) -> Result:
     """Check ``name`` by a tool run per interface the FMU declares (what
     check_fmucheck and check_fmusim share): n/a, skipped when the tool is not
     found, else _run_interfaces.  run(tool path, "cs" | "me") -> (ok, summary,
@@ -309,32 +337,50 @@ def _each_interface(name: str, fmu: Path, tool: str | None, run, label,
         kinds = [k for k in interfaces(model_description(fmu)).names if k != "se"]
     except Exception as e:
         return Result(name, "fail", f"cannot read modelDescription.xml: {e}")
-    return _run_interfaces(name, fmu, [(label(k) if i == 0 else label(k).split(" ", 1)[1], k,
-                                        lambda k=k: run(path, k)) for i, k in enumerate(kinds)], budget)
+    return _run_interfaces(
+        name,
+        fmu,
+        [(label(k) if i == 0 else label(k).split(" ", 1)[1], k, lambda k=k: run(path, k)) for i, k in enumerate(kinds)],
+        budget,
+    )
 
 
-def check_fmucheck(fmu: Path, workdir: Path, tool: str | None = None,
-                   stop_time: float | None = None, timeout: float = LIMIT_S,
-                   budget: limits.Budget | None = None) -> Result:
+def check_fmucheck(
+    fmu: Path,
+    workdir: Path,
+    tool: str | None = None,
+    stop_time: float | None = None,
+    timeout: float = LIMIT_S,
+    budget: limits.Budget | None = None,
+) -> Result:
     """The FMU Compliance Checker: XML checks and a run of the default
     experiment at the default step (stop_time: a shorter run, s) of each
     interface, ``-k cs`` and, where the FMU declares Model Exchange, ``-k me``."""
+
     def run(path, kind):
         r = run_fmucheck(fmu, Path(workdir), path, stop_time, kind=kind, timeout=timeout)
         return (*fmucheck_verdict(r), _tail(r["log"] + r["stderr"], 20))
+
     return _each_interface("fmucheck", fmu, tool, run, lambda k: f"fmuCheck -k {k}", budget)
 
 
-def check_fmusim(fmu: Path, workdir: Path, tool: str | None = None,
-                 stop_time: float | None = None, timeout: float = LIMIT_S,
-                 budget: limits.Budget | None = None) -> Result:
+def check_fmusim(
+    fmu: Path,
+    workdir: Path,
+    tool: str | None = None,
+    stop_time: float | None = None,
+    timeout: float = LIMIT_S,
+    budget: limits.Budget | None = None,
+) -> Result:
     """fmusim (Modelica Reference-FMUs): a run of the default experiment
     (stop_time: a shorter run, s) of each interface: co-simulation, a row per
     communication step, and, where the FMU declares it, Model Exchange with
     CVODE."""
+
     def run(path, kind):
         r = run_fmusim(fmu, Path(workdir), path, stop_time, interface=kind, timeout=timeout)
         return (*fmusim_verdict(r), "")
+
     labels = {"cs": "fmusim --interface-type cs", "me": "fmusim --interface-type me --solver cvode"}
     return _each_interface("fmusim", fmu, tool, run, labels.get, budget)
 
@@ -344,6 +390,7 @@ def check_crosscheck(fmu: Path, out_dir: Path, model: str) -> Result:
     if na:
         return na
     from wingflap.fmi import crosscheck
+
     try:
         folder = crosscheck.find_folder(out_dir, model)
         problems = crosscheck.check_folder(folder, fmu)

@@ -5,6 +5,7 @@ else), run one over an FMU's default experiment (co-simulation or Model
 Exchange; at most limits.MAX_STEPS steps), read their CSV output and judge a
 run.  The tests call them directly.  Times in s.
 """
+
 from __future__ import annotations
 
 import os
@@ -31,7 +32,9 @@ NOT_PORTABLE_ENV = ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME")
 
 def model_description(fmu: Path):
     from fmpy import read_model_description
+
     return read_model_description(str(fmu), validate=False)
+
 
 def _tail(text: str, n: int = 25) -> str:
     lines = text.strip().splitlines()
@@ -53,7 +56,7 @@ TOOL_ENV = {"fmucheck": "WINGFLAP_FMUCHECK", "fmusim": "WINGFLAP_FMUSIM"}
 HOW_TO_GET = {
     "fmucheck": "the FMU Compliance Checker 2.0.4: https://github.com/modelica-tools/FMUComplianceChecker/releases",
     "fmusim": "fmusim: the Modelica Reference-FMUs release v0.0.39 (its fmusim-<platform>.zip), "
-              "https://github.com/modelica/Reference-FMUs/releases",
+    "https://github.com/modelica/Reference-FMUs/releases",
 }
 
 
@@ -80,8 +83,9 @@ def find_tool(check_name: str, given: str | None = None) -> Path:
         found = shutil.which(name)
         if found:
             return Path(found)
-    raise NotInstalled(f"{names[0]} is not installed (not on PATH; --{check_name} PATH or ${env} names it): "
-                       f"{HOW_TO_GET[check_name]}")
+    raise NotInstalled(
+        f"{names[0]} is not installed (not on PATH; --{check_name} PATH or ${env} names it): {HOW_TO_GET[check_name]}"
+    )
 
 
 def experiment(md, stop_time: float | None = None) -> tuple[float, float, float]:
@@ -96,7 +100,7 @@ def experiment(md, stop_time: float | None = None) -> tuple[float, float, float]
         stop = float(stop_time)
     if de and de.stepSize is not None:
         step = float(de.stepSize)
-    else:   # FMI 3.0 may name the FMU's own step; else a thousandth of the run
+    else:  # FMI 3.0 may name the FMU's own step; else a thousandth of the run
         fixed = getattr(md.coSimulation, "fixedInternalStepSize", None) if md.coSimulation else None
         step = float(fixed) if fixed else (stop - start) / 1000
     stop, _ = limits.bounded_stop(start, stop, step)
@@ -109,17 +113,19 @@ def read_tool_csv(path: Path) -> tuple:
     import csv
 
     import numpy as np
+
     with open(path, newline="") as f:
         rows = [r for r in csv.reader(f) if r]
     if not rows:
         raise ValueError(f"{path} is empty")
     names = [c.strip() for c in rows[0]]
 
-    def number(x):     # a String output (the Reference-FMUs' Feedthrough) is not a number: NaN
+    def number(x):  # a String output (the Reference-FMUs' Feedthrough) is not a number: NaN
         try:
             return float(x)
         except ValueError:
             return float("nan")
+
     if any(len(r) != len(names) for r in rows[1:]):
         raise ValueError(f"{path}: rows of other lengths than its header ({len(names)} columns)")
     table = np.array([[number(x) for x in r] for r in rows[1:]], dtype=float).reshape(-1, len(names))
@@ -128,9 +134,17 @@ def read_tool_csv(path: Path) -> tuple:
     return names, table
 
 
-def run_fmucheck(fmu: Path, workdir: Path, tool: Path, stop_time: float | None = None,
-                 step: float | None = None, input_csv: Path | None = None, every_step: bool = False,
-                 timeout: float = TIMEOUT_S, kind: str = "cs") -> dict:
+def run_fmucheck(
+    fmu: Path,
+    workdir: Path,
+    tool: Path,
+    stop_time: float | None = None,
+    step: float | None = None,
+    input_csv: Path | None = None,
+    every_step: bool = False,
+    timeout: float = TIMEOUT_S,
+    kind: str = "cs",
+) -> dict:
     """Run ``fmuCheck -k KIND`` on an FMU (default experiment; stop_time/step override).
 
     kind: "cs" (co-simulation: STEP is the communication step) or "me" (Model
@@ -150,16 +164,39 @@ def run_fmucheck(fmu: Path, workdir: Path, tool: Path, stop_time: float | None =
     for f in (log, out):
         f.unlink(missing_ok=True)
     tmp.mkdir(parents=True, exist_ok=True)
-    cmd = [str(tool), "-k", kind, "-l", "4", "-e", str(log), "-o", str(out), "-h", repr(h), "-s", repr(stop),
-           "-t", str(tmp)]
+    cmd = [
+        str(tool),
+        "-k",
+        kind,
+        "-l",
+        "4",
+        "-e",
+        str(log),
+        "-o",
+        str(out),
+        "-h",
+        repr(h),
+        "-s",
+        repr(stop),
+        "-t",
+        str(tmp),
+    ]
     if every_step:
         cmd += ["-n", "0"]
     if input_csv is not None:
         cmd += ["-i", str(input_csv)]
-    p = limits.run([*cmd, str(Path(fmu).resolve())], timeout=timeout, env=portable_env(),
-                   what=f"fmuCheck -k {kind}")
-    return dict(returncode=p.returncode, log=log.read_text(errors="replace") if log.is_file() else "",
-                stdout=p.stdout, stderr=p.stderr, csv=out, start=start, stop=stop, step=h, kind=kind)
+    p = limits.run([*cmd, str(Path(fmu).resolve())], timeout=timeout, env=portable_env(), what=f"fmuCheck -k {kind}")
+    return dict(
+        returncode=p.returncode,
+        log=log.read_text(errors="replace") if log.is_file() else "",
+        stdout=p.stdout,
+        stderr=p.stderr,
+        csv=out,
+        start=start,
+        stop=stop,
+        step=h,
+        kind=kind,
+    )
 
 
 def fmucheck_verdict(r: dict) -> tuple[bool, str]:
@@ -168,8 +205,10 @@ def fmucheck_verdict(r: dict) -> tuple[bool, str]:
     lines = [ln.strip() for ln in r["log"].strip().splitlines()]
     counts = {kind: n for n, kind in re.findall(r"^(\d+) (Warning|Error)\(s\)$", "\n".join(lines), re.M)}
     fmu_reported = re.search(r"(\d+) warning\(s\) and error\(s\)", r["log"])
-    summary = (f"{counts.get('Error', '?')} Error(s), {counts.get('Warning', '?')} Warning(s); "
-               f"the FMU logged {fmu_reported.group(1) if fmu_reported else '?'} warning(s) and error(s)")
+    summary = (
+        f"{counts.get('Error', '?')} Error(s), {counts.get('Warning', '?')} Warning(s); "
+        f"the FMU logged {fmu_reported.group(1) if fmu_reported else '?'} warning(s) and error(s)"
+    )
     if r["returncode"] != 0:
         return False, f"exit status {r['returncode']}; {summary}"
     if not lines or lines[-1] != "0 Error(s)":
@@ -193,9 +232,16 @@ def fmucheck_verdict(r: dict) -> tuple[bool, str]:
     return True, f"{summary}; {len(table)} rows to t = {table[-1, 0]:g} s"
 
 
-def run_fmusim(fmu: Path, workdir: Path, tool: Path, stop_time: float | None = None,
-               step: float | None = None, start_values: dict | None = None,
-               timeout: float = TIMEOUT_S, interface: str = "cs") -> dict:
+def run_fmusim(
+    fmu: Path,
+    workdir: Path,
+    tool: Path,
+    stop_time: float | None = None,
+    step: float | None = None,
+    start_values: dict | None = None,
+    timeout: float = TIMEOUT_S,
+    interface: str = "cs",
+) -> dict:
     """Run ``fmusim --interface-type INTERFACE`` on an FMU (FMI 2.0 or 3.0): the
     default experiment (stop_time/step override), one output row per
     communication step ("cs"), or CVODE with an output row every step and at
@@ -211,17 +257,42 @@ def run_fmusim(fmu: Path, workdir: Path, tool: Path, stop_time: float | None = N
     out, log = workdir / f"{tag}.fmusim.csv", workdir / f"{tag}.fmusim.log"
     for f in (out, log):
         f.unlink(missing_ok=True)
-    cmd = [str(tool), "--interface-type", interface, "--start-time", repr(start), "--stop-time", repr(stop),
-           "--output-interval", repr(h), "--log-file", str(log), "--output-file", str(out)]
+    cmd = [
+        str(tool),
+        "--interface-type",
+        interface,
+        "--start-time",
+        repr(start),
+        "--stop-time",
+        repr(stop),
+        "--output-interval",
+        repr(h),
+        "--log-file",
+        str(log),
+        "--output-file",
+        str(out),
+    ]
     if interface == "me":
         cmd += ["--solver", "cvode"]
     for name, value in (start_values or {}).items():
         cmd += ["--start-value", name, repr(value) if isinstance(value, float) else str(value)]
-    p = limits.run([*cmd, str(Path(fmu).resolve())], timeout=timeout, env=portable_env(),
-                   what=f"fmusim --interface-type {interface}")
-    return dict(returncode=p.returncode, stdout=p.stdout, stderr=p.stderr, csv=out,
-                log=log.read_text(errors="replace") if log.is_file() else "", start=start, stop=stop, step=h,
-                interface=interface)
+    p = limits.run(
+        [*cmd, str(Path(fmu).resolve())],
+        timeout=timeout,
+        env=portable_env(),
+        what=f"fmusim --interface-type {interface}",
+    )
+    return dict(
+        returncode=p.returncode,
+        stdout=p.stdout,
+        stderr=p.stderr,
+        csv=out,
+        log=log.read_text(errors="replace") if log.is_file() else "",
+        start=start,
+        stop=stop,
+        step=h,
+        interface=interface,
+    )
 
 
 def fmusim_verdict(r: dict) -> tuple[bool, str]:
@@ -229,6 +300,7 @@ def fmusim_verdict(r: dict) -> tuple[bool, str]:
     communication point up to the stop time, or up to where the FMU ended the
     run (Model Exchange: also the rows at events, between and on the points)."""
     import numpy as np
+
     n = int(round((r["stop"] - r["start"]) / r["step"]))
     said = _tail(r["stderr"] + "\n" + r["log"], 10)
     if r["returncode"] != 0:
@@ -244,8 +316,7 @@ def fmusim_verdict(r: dict) -> tuple[bool, str]:
     if on_grid and len(table) < n + 1:
         # fmusim exits 0 before the stop time only when the FMU asked to terminate
         # (fmi2Discard with fmi2Terminated, which FMI 2.0 allows); errors exit non-zero
-        return True, (f"{len(table)} rows to t = {table[-1, 0]:g} s, where the FMU ended the run "
-                      f"(exit status 0)")
+        return True, (f"{len(table)} rows to t = {table[-1, 0]:g} s, where the FMU ended the run (exit status 0)")
     if len(table) != n + 1 or abs(table[-1, 0] - r["stop"]) > 0.5 * r["step"]:
         last = table[-1, 0] if len(table) else r["start"]
         return False, f"{len(table)} rows to t = {last!r} s, expected {n + 1} to {r['stop']!r} s\n{said}"
@@ -259,6 +330,7 @@ def _fmusim_me_verdict(r: dict, table, n: int, said: str) -> tuple[bool, str]:
     stop time -- or before it with exit status 0, where the FMU asked to
     terminate (fmusim exits non-zero on errors)."""
     import numpy as np
+
     t = table[:, 0]
     if len(t) < 2 or np.any(np.diff(t) < 0):
         return False, f"{len(t)} rows, times not in order\n{said}"

@@ -20,6 +20,7 @@ A platform whose cross compiler is not installed is left out (one line says
 which).  Exit status: 0 built, 1 a build failed (one line, then the
 compiler's messages), 2 a usage error.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,23 +33,51 @@ from wingflap.paths import FLAVOURS
 
 
 def parser(prog: str = "wingflap build") -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=prog, description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dist", type=Path, default=None, help="output folder (default: dist/)")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
-    ap.add_argument("--flavour", action="append", choices=tuple(FLAVOURS), default=None,
-                    help="build only this flavour (repeatable; default: all)")
-    ap.add_argument("--model", action="append", default=None, metavar="NAME",
-                    help="build only this model (repeatable; default: every model of fmu_src/)")
-    ap.add_argument("--cross-check", type=Path, metavar="DIR", default=None,
-                    help="also write FMI cross-check folders (<Model>_ref.csv, ...) under DIR")
-    ap.add_argument("--update-docs", action="store_true",
-                    help="only rewrite the generated variables tables in docs/ (of --model, default all)")
-    ap.add_argument("--docs-dir", type=Path, default=None, metavar="DIR",
-                    help="with --update-docs: the docs folder (default: the checkout's docs/)")
-    ap.add_argument("--python", type=Path, metavar="SCRIPT", action="append", default=None,
-                    help="build only this Python slave of your own (a pythonfmu Fmi2Slave, e.g. "
-                         "controllers/template.py) into DIST/<Class>.fmu; repeatable; always rebuilt")
+    ap.add_argument(
+        "--flavour",
+        action="append",
+        choices=tuple(FLAVOURS),
+        default=None,
+        help="build only this flavour (repeatable; default: all)",
+    )
+    ap.add_argument(
+        "--model",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="build only this model (repeatable; default: every model of fmu_src/)",
+    )
+    ap.add_argument(
+        "--cross-check",
+        type=Path,
+        metavar="DIR",
+        default=None,
+        help="also write FMI cross-check folders (<Model>_ref.csv, ...) under DIR",
+    )
+    ap.add_argument(
+        "--update-docs",
+        action="store_true",
+        help="only rewrite the generated variables tables in docs/ (of --model, default all)",
+    )
+    ap.add_argument(
+        "--docs-dir",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="with --update-docs: the docs folder (default: the checkout's docs/)",
+    )
+    ap.add_argument(
+        "--python",
+        type=Path,
+        metavar="SCRIPT",
+        action="append",
+        default=None,
+        help="build only this Python slave of your own (a pythonfmu Fmi2Slave, e.g. "
+        "controllers/template.py) into DIST/<Class>.fmu; repeatable; always rebuilt",
+    )
     return ap
 
 
@@ -64,7 +93,7 @@ def _one_line(e: Exception, prog: str) -> None:
 def main(argv: list[str] | None = None, prog: str = "wingflap build") -> int:
     ap = parser(prog)
     args = ap.parse_args(argv)
-    tag = prog.removeprefix("python ")      # error lines: "build_fmu.py: ..." / "wingflap build: ..."
+    tag = prog.removeprefix("python ")  # error lines: "build_fmu.py: ..." / "wingflap build: ..."
     if args.update_docs:
         changed = docs.update_docs(args.model or None, docs_dir=args.docs_dir)
         print("docs updated: " + (", ".join(changed) if changed else "none (up to date)"))
@@ -90,13 +119,14 @@ def main(argv: list[str] | None = None, prog: str = "wingflap build") -> int:
     except MissingExtra as e:  # one line naming the extra to install; nothing was built: exit 2
         print(e.for_command(prog), file=sys.stderr)
         return 2
-    except Exception as e:     # BuildError, MissingData, a compiler or pythonfmu failure: one line
+    except Exception as e:  # BuildError, MissingData, a compiler or pythonfmu failure: one line
         _one_line(e, tag)
         return 1
     for name, path in sorted(fmus.items()):
         print(f"{name:<26} {path}")
     if args.cross_check:
         from wingflap.fmi import crosscheck
+
         crosscheck.write_all({k: v for k, v in fmus.items() if "/" not in k}, args.cross_check)
     return 0
 

@@ -1,5 +1,6 @@
 """`wingflap check FMU...`: the command line of wingflap.check (what each
 check does: wingflap.check.checks; docs/compliance.md)."""
+
 from __future__ import annotations
 
 import argparse
@@ -24,31 +25,71 @@ tool is missing; 2 bad usage.
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="wingflap check", description=checks.__doc__,
-                                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="wingflap check",
+        description=checks.__doc__,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("fmus", nargs="*", type=Path, metavar="FMU")
     ap.add_argument("--json", action="store_true", help="print one JSON document instead of text")
-    ap.add_argument("--junit", type=Path, metavar="FILE", default=None,
-                    help="also write JUnit XML to FILE: a testsuite per FMU, a testcase per check")
-    ap.add_argument("--skip", action="append", default=[], metavar="NAME", choices=CHECKS,
-                    help="do not run check NAME (repeatable): " + ", ".join(CHECKS))
-    ap.add_argument("--require", action="append", default=[], metavar="NAME", choices=CHECKS,
-                    help="check NAME must run: its tool not installed fails the run (repeatable)")
+    ap.add_argument(
+        "--junit",
+        type=Path,
+        metavar="FILE",
+        default=None,
+        help="also write JUnit XML to FILE: a testsuite per FMU, a testcase per check",
+    )
+    ap.add_argument(
+        "--skip",
+        action="append",
+        default=[],
+        metavar="NAME",
+        choices=CHECKS,
+        help="do not run check NAME (repeatable): " + ", ".join(CHECKS),
+    )
+    ap.add_argument(
+        "--require",
+        action="append",
+        default=[],
+        metavar="NAME",
+        choices=CHECKS,
+        help="check NAME must run: its tool not installed fails the run (repeatable)",
+    )
     ap.add_argument("--strict", action="store_true", help="every check that applies must run")
-    ap.add_argument("--timeout", type=float, default=limits.DEFAULT_TIMEOUT_S, metavar="S",
-                    help=f"time limit of each program run, s (default {limits.DEFAULT_TIMEOUT_S:g}); "
-                         "a hanging FMU costs one limit per interface")
+    ap.add_argument(
+        "--timeout",
+        type=float,
+        default=limits.DEFAULT_TIMEOUT_S,
+        metavar="S",
+        help=f"time limit of each program run, s (default {limits.DEFAULT_TIMEOUT_S:g}); "
+        "a hanging FMU costs one limit per interface",
+    )
     ap.add_argument("--jobs", "-j", type=int, default=1, metavar="N", help="check N FMUs at once (default 1)")
-    ap.add_argument("--cross-check", type=Path, metavar="DIR", default=None,
-                    help="also compare each FMU's cross-check folder under DIR (from build_fmu.py "
-                         "--cross-check DIR) with a fresh run; with no FMU given, check every FMU "
-                         "found under DIR")
-    ap.add_argument("--vdmcheck-jar", default=None, metavar="JAR",
-                    help="VDMCheck2 jar (default: $VDMCHECK_JAR, the cache, or fetched with mvn)")
-    ap.add_argument("--fmucheck", default=None, metavar="PATH",
-                    help="the FMU Compliance Checker (default: $WINGFLAP_FMUCHECK, else fmuCheck on PATH)")
-    ap.add_argument("--fmusim", default=None, metavar="PATH",
-                    help="fmusim (default: $WINGFLAP_FMUSIM, else fmusim on PATH)")
+    ap.add_argument(
+        "--cross-check",
+        type=Path,
+        metavar="DIR",
+        default=None,
+        help="also compare each FMU's cross-check folder under DIR (from build_fmu.py "
+        "--cross-check DIR) with a fresh run; with no FMU given, check every FMU "
+        "found under DIR",
+    )
+    ap.add_argument(
+        "--vdmcheck-jar",
+        default=None,
+        metavar="JAR",
+        help="VDMCheck2 jar (default: $VDMCHECK_JAR, the cache, or fetched with mvn)",
+    )
+    ap.add_argument(
+        "--fmucheck",
+        default=None,
+        metavar="PATH",
+        help="the FMU Compliance Checker (default: $WINGFLAP_FMUCHECK, else fmuCheck on PATH)",
+    )
+    ap.add_argument(
+        "--fmusim", default=None, metavar="PATH", help="fmusim (default: $WINGFLAP_FMUSIM, else fmusim on PATH)"
+    )
     return ap
 
 
@@ -70,9 +111,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     policy = outcome.Policy(tuple(args.skip), tuple(args.require), args.strict)
     t0 = time.perf_counter()
-    reports = checks.check_all(fmus, jobs=args.jobs, skip=policy.skip, cross_check=args.cross_check,
-                               vdmcheck_jar=args.vdmcheck_jar, fmucheck=args.fmucheck, fmusim=args.fmusim,
-                               timeout=args.timeout)
+    reports = checks.check_all(
+        fmus,
+        jobs=args.jobs,
+        skip=policy.skip,
+        cross_check=args.cross_check,
+        vdmcheck_jar=args.vdmcheck_jar,
+        fmucheck=args.fmucheck,
+        fmusim=args.fmusim,
+        timeout=args.timeout,
+    )
     wall = time.perf_counter() - t0
     ok = all(r.ok(policy=policy) for r in reports)
     if args.junit:
@@ -90,8 +138,10 @@ def main(argv: list[str] | None = None) -> int:
         for r in reports:
             print(outcome.format_report(r, policy=policy))
         n_ok = sum(r.ok(policy=policy) for r in reports)
-        print(f"{n_ok} of {len(reports)} FMU(s) passed in {wall:.1f} s"
-              + (f" ({args.jobs} at a time)" if args.jobs > 1 else ""))
+        print(
+            f"{n_ok} of {len(reports)} FMU(s) passed in {wall:.1f} s"
+            + (f" ({args.jobs} at a time)" if args.jobs > 1 else "")
+        )
     sys.stdout.flush()
     return 0 if ok else 1
 

@@ -6,6 +6,7 @@
 Speeds in m/s and ft/s, frequencies in rad/s; ``--set`` takes a plant parameter by
 its FMU name, in SI. The analysis is :mod:`wingflap.physics.flutter`.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -30,8 +31,7 @@ def _parse_set(items: Sequence[str]) -> dict:
         name, value = item.split("=", 1)
         name = name.strip()
         if name == "V":
-            raise ValueError("--set V: the analysis varies the speed V itself; "
-                             "give its range with --vmin/--vmax (m/s)")
+            raise ValueError("--set V: the analysis varies the speed V itself; give its range with --vmin/--vmax (m/s)")
         if name not in names:
             close = difflib.get_close_matches(name, names, n=5, cutoff=0.4)
             hint = f"; close names: {', '.join(close)}" if close else ""
@@ -44,10 +44,16 @@ def _parse_set(items: Sequence[str]) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="wingflap flutter",
-                                 description="Flutter crossings of every mode (speeds in SI and ft/s).")
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="a plant parameter by its FMU name, in SI (repeatable)")
+    ap = argparse.ArgumentParser(
+        prog="wingflap flutter", description="Flutter crossings of every mode (speeds in SI and ft/s)."
+    )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a plant parameter by its FMU name, in SI (repeatable)",
+    )
     ap.add_argument("--json", action="store_true", help="print the crossings as JSON")
     ap.add_argument("--method", choices=("eigen", "pk", "both"), default="both")
     ap.add_argument("--vmin", type=float, default=None, help="lowest speed of the sweep (m/s)")
@@ -77,11 +83,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps([c.as_dict() for c in found], indent=2))
     else:
-        print(f"{'method':<7} {'mode':<10} {'direction':<9} {'V (m/s)':>11} {'V (ft/s)':>11} "
-              f"{'omega (rad/s)':>14}")
+        print(f"{'method':<7} {'mode':<10} {'direction':<9} {'V (m/s)':>11} {'V (ft/s)':>11} {'omega (rad/s)':>14}")
         for c in found:
-            print(f"{c.method:<7} {c.mode:<10} {c.direction:<9} {c.speed_m_s:11.4f} "
-                  f"{c.speed_ft_s:11.3f} {c.frequency_rad_s:14.4f}")
+            print(
+                f"{c.method:<7} {c.mode:<10} {c.direction:<9} {c.speed_m_s:11.4f} "
+                f"{c.speed_ft_s:11.3f} {c.frequency_rad_s:14.4f}"
+            )
         if not found:
             print("no crossing in the speed range")
     return 0

@@ -14,6 +14,7 @@ Exit status: 0 done, 1 the FMU failed (its message on stderr), 2 a usage error
 (bad options, no such file or variable, exact derivatives the FMU does not provide).
 Every error is one line on stderr.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,31 +42,46 @@ def _matrix(name: str, M: np.ndarray, rows, cols) -> list:
 def format_text(lin) -> str:
     """The matrices as named tables and the eigenvalues of A."""
     ders = [f"der({s})" for s in lin.states]
-    out = [f"{lin.model} (FMI {lin.fmi_version}, {lin.interface}): {lin.method}; "
-           f"{len(lin.states)} states, {len(lin.inputs)} inputs, {len(lin.outputs)} outputs"]
-    for name, M, rows, cols in (("A", lin.A, ders, lin.states), ("B", lin.B, ders, lin.inputs),
-                                ("C", lin.C, lin.outputs, lin.states), ("D", lin.D, lin.outputs, lin.inputs)):
+    out = [
+        f"{lin.model} (FMI {lin.fmi_version}, {lin.interface}): {lin.method}; "
+        f"{len(lin.states)} states, {len(lin.inputs)} inputs, {len(lin.outputs)} outputs"
+    ]
+    for name, M, rows, cols in (
+        ("A", lin.A, ders, lin.states),
+        ("B", lin.B, ders, lin.inputs),
+        ("C", lin.C, lin.outputs, lin.states),
+        ("D", lin.D, lin.outputs, lin.inputs),
+    ):
         if rows and cols:
             out += _matrix(name, M, rows, cols)
     ev = lin.eigenvalues()
     if ev.size:
         ev = ev[np.lexsort((ev.imag, ev.real))]
-        out.append("eigenvalues of A (1/s): " + ", ".join(
-            f"{e.real:.6g}" + (f"{e.imag:+.6g}j" if e.imag else "") for e in ev))
+        out.append(
+            "eigenvalues of A (1/s): " + ", ".join(f"{e.real:.6g}" + (f"{e.imag:+.6g}j" if e.imag else "") for e in ev)
+        )
     return "\n".join(out)
 
 
 def main(argv=None) -> int:
     from wingflap.fmi.linearize import METHODS, RELATIVE_STEP, LinearizeError, linearize
 
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("fmu", help="an FMI 2.0 or 3.0 FMU")
-    ap.add_argument("--set", action="append", metavar="NAME=VALUE", default=[],
-                    help="a parameter, input or start value before initialisation (repeatable)")
+    ap.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        default=[],
+        help="a parameter, input or start value before initialisation (repeatable)",
+    )
     ap.add_argument("--method", choices=METHODS, default="auto")
-    ap.add_argument("--step", type=float, default=RELATIVE_STEP,
-                    help=f"relative step of the central differences (default {RELATIVE_STEP:.3g})")
+    ap.add_argument(
+        "--step",
+        type=float,
+        default=RELATIVE_STEP,
+        help=f"relative step of the central differences (default {RELATIVE_STEP:.3g})",
+    )
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     try:
         args = ap.parse_args(argv)

@@ -6,6 +6,7 @@ and comes back as (index, RunResult).  [results] record_interval thins the
 stored time history here, in the worker, so that less crosses the wire; the
 metrics were computed by the run on every communication point.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -15,7 +16,7 @@ import math
 import numpy as np
 
 BATCHES_PER_WORKER = 2
-MAX_BATCH = 32        # runs per batch at most: a batch's results are what the client holds at once
+MAX_BATCH = 32  # runs per batch at most: a batch's results are what the client holds at once
 
 
 def batches(jobs: list, workers: int, per_worker: int = BATCHES_PER_WORKER, max_batch: int = MAX_BATCH) -> list:
@@ -23,7 +24,7 @@ def batches(jobs: list, workers: int, per_worker: int = BATCHES_PER_WORKER, max_
     max_batch runs each (order kept)."""
     n = max(1, min(len(jobs), workers * per_worker))
     size = max(1, min(math.ceil(len(jobs) / n), max_batch))
-    return [jobs[k:k + size] for k in range(0, len(jobs), size)]
+    return [jobs[k : k + size] for k in range(0, len(jobs), size)]
 
 
 def thin(result, interval):
@@ -47,6 +48,7 @@ def thin(result, interval):
 def run_batch(batch):
     """[(index, variant)] -> [(index, RunResult)] (in a worker or here)."""
     from wingflap.cosim import master
+
     return [(i, thin(master.run(v, out_dir=None), v.results.get("record_interval"))) for i, v in batch]
 
 

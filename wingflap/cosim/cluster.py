@@ -6,6 +6,7 @@ worker's own directory on every worker, present and future), and the concrete
 scenarios, in batches; workers send back RunResults.  Only the client writes
 files.  Imported only when a scheduler is given (it imports distributed).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -15,19 +16,20 @@ from pathlib import Path
 
 try:
     from distributed import Client, WorkerPlugin, as_completed, get_worker
-except ImportError:     # one line naming the extra to install (wingflap.extras)
+except ImportError:  # one line naming the extra to install (wingflap.extras)
     from wingflap.extras import MissingExtra
+
     raise MissingExtra("cluster", "distributed", "a sweep on a Dask scheduler") from None
 
-from wingflap.cosim.scenario import Scenario
 from wingflap.cosim.batches import batches, fmu_hash, run_batch
+from wingflap.cosim.scenario import Scenario
 
 
 class FMUDepot(WorkerPlugin):
     """Puts FMU files (by content hash) into each worker's own directory."""
 
     def __init__(self, blobs: dict):
-        self.blobs = blobs            # hash -> bytes
+        self.blobs = blobs  # hash -> bytes
         self.name = self.name_of(blobs)
 
     @staticmethod
@@ -56,6 +58,7 @@ def _light(variant: Scenario) -> Scenario:
 def _on_worker(variant: Scenario, hashes: dict) -> Scenario:
     """The variant with every FMU path replaced by this worker's copy (and its ModelInfo)."""
     from wingflap.fmi.info import model_info
+
     folder = Path(get_worker().local_directory) / "wingflap-fmus"
     fmus = {}
     for k, i in variant.fmus.items():
@@ -81,7 +84,7 @@ def run_on_cluster(jobs, scheduler, on_result):
     client = Client(scheduler) if own else scheduler
     try:
         registered = getattr(client, "_wingflap_depots", set())
-        if name not in registered:      # each FMU once per worker (the plugin runs on joiners too)
+        if name not in registered:  # each FMU once per worker (the plugin runs on joiners too)
             client.register_plugin(FMUDepot({h: Path(p).read_bytes() for p, h in hashes.items()}))
             registered.add(name)
             client._wingflap_depots = registered

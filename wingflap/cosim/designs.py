@@ -10,6 +10,7 @@ them (wingflap.cosim.variants).  A sampled value is written with 6
 significant digits in the unit of its range (so its label is the exact value
 run).  Errors are ScenarioErrors naming the key.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -24,9 +25,9 @@ from wingflap.cosim.targets import ScenarioError, targets
 
 @dataclass
 class Sweep:
-    names: list               # swept parameters: "var" (shared) or "inst.var"
-    labels: list              # their names in labels and columns
-    points: list              # [tuple of raw values, one per name]
+    names: list  # swept parameters: "var" (shared) or "inst.var"
+    labels: list  # their names in labels and columns
+    points: list  # [tuple of raw values, one per name]
     design: str = "grid"
 
     @property
@@ -61,7 +62,7 @@ def build(file, spec, fmus: dict, n_cases: int = 1) -> Sweep | None:
         ranges, keys, labels = None, {n: f"sweep.points[0].{n}" for n in names}, names
     names = list(ranges) if ranges is not None else list(spec.points[0])
     seen = {}
-    for n in names:   # "V" and "plant.V" are one parameter swept twice
+    for n in names:  # "V" and "plant.V" are one parameter swept twice
         key = keys[n] if spec.parameter is None else "sweep.parameter"
         for t in targets(file, key, fmus, n):
             if t in seen:
@@ -73,28 +74,42 @@ def build(file, spec, fmus: dict, n_cases: int = 1) -> Sweep | None:
     elif spec.design == "grid":
         for n, r in ranges.items():
             if r.values is None and r.num is None:
-                raise ScenarioError(file, keys[n] + ".num", "missing (a grid needs num evenly spaced values, "
-                                    "or values = [...])")
+                raise ScenarioError(
+                    file, keys[n] + ".num", "missing (a grid needs num evenly spaced values, or values = [...])"
+                )
         count = math.prod(len(r.values) if r.values is not None else r.num for r in ranges.values())
     else:
         for n, r in ranges.items():
             if r.values is not None:
-                raise ScenarioError(file, keys[n] + ".values", f"a list is for design = \"grid\" only; the "
-                                    f"{spec.design} design needs a range (from, to)")
+                raise ScenarioError(
+                    file,
+                    keys[n] + ".values",
+                    f'a list is for design = "grid" only; the {spec.design} design needs a range (from, to)',
+                )
             if r.num is not None:
-                raise ScenarioError(file, keys[n] + ".num", f"the {spec.design} design takes samples = N "
-                                    "for all parameters, not num per parameter")
+                raise ScenarioError(
+                    file,
+                    keys[n] + ".num",
+                    f"the {spec.design} design takes samples = N for all parameters, not num per parameter",
+                )
         count = spec.samples
     runs = count * max(1, n_cases)
     if runs > spec.max_runs:
-        raise ScenarioError(file, "sweep", f"{runs} runs ({max(1, n_cases)} case(s) x {count} points) is more "
-                            f"than max_runs = {spec.max_runs}: raise [sweep] max_runs if you mean it")
+        raise ScenarioError(
+            file,
+            "sweep",
+            f"{runs} runs ({max(1, n_cases)} case(s) x {count} points) is more "
+            f"than max_runs = {spec.max_runs}: raise [sweep] max_runs if you mean it",
+        )
     if ranges is None:
         points = [tuple(p[n] for n in names) for p in spec.points]
     elif spec.design == "grid":
-        axes = [list(r.values) if r.values is not None else
-                _spaced(file, keys[n], r.start, r.to, np.linspace(0.0, 1.0, r.num), exact_ends=True)
-                for n, r in ranges.items()]
+        axes = [
+            list(r.values)
+            if r.values is not None
+            else _spaced(file, keys[n], r.start, r.to, np.linspace(0.0, 1.0, r.num), exact_ends=True)
+            for n, r in ranges.items()
+        ]
         points = list(itertools.product(*axes))
     else:
         u = unit_samples(spec.design, len(names), spec.samples, spec.seed)
@@ -107,13 +122,15 @@ def unit_samples(design: str, d: int, n: int, seed: int) -> np.ndarray:
     """n points in [0, 1)^d: random (numpy's default generator), lhs or sobol (scipy.stats.qmc,
     scrambled); the same seed gives the same points."""
     from scipy.stats import qmc
+
     if design == "random":
         return np.random.default_rng(seed).random((n, d))
     if design == "lhs":
         return qmc.LatinHypercube(d=d, rng=np.random.default_rng(seed)).random(n)
     if design == "sobol":
         import warnings
-        with warnings.catch_warnings():    # n not a power of 2 loses balance, not validity
+
+        with warnings.catch_warnings():  # n not a power of 2 loses balance, not validity
             warnings.simplefilter("ignore", UserWarning)
             return qmc.Sobol(d=d, scramble=True, rng=np.random.default_rng(seed)).random(n)
     raise ValueError(f"unknown design {design!r}")
@@ -139,8 +156,11 @@ def _spaced(file, key, lo, hi, fractions, exact_ends: bool = False) -> list:
         except Exception as e:
             raise ScenarioError(file, key, f"cannot read from/to: {e}") from None
         _order(file, key, q0.magnitude, q1.magnitude, lo, hi)
-        xs = np.linspace(q0.magnitude, q1.magnitude, len(fractions)) if exact_ends else \
-            q0.magnitude + np.asarray(fractions) * (q1.magnitude - q0.magnitude)
+        xs = (
+            np.linspace(q0.magnitude, q1.magnitude, len(fractions))
+            if exact_ends
+            else q0.magnitude + np.asarray(fractions) * (q1.magnitude - q0.magnitude)
+        )
         return [(f"{float(x)!r}" if exact_ends else fmt.format(x)) + f" {q0.units:~}" for x in xs]
     lo, hi = float(lo), float(hi)
     _order(file, key, lo, hi, lo, hi)
@@ -151,5 +171,8 @@ def _spaced(file, key, lo, hi, fractions, exact_ends: bool = False) -> list:
 
 def _order(file, key, a, b, lo, hi):
     if b < a:
-        raise ScenarioError(file, key + ".to" if key != "sweep" else "sweep.to",
-                            f"{hi!r} is below from = {lo!r} (a range goes from low to high)")
+        raise ScenarioError(
+            file,
+            key + ".to" if key != "sweep" else "sweep.to",
+            f"{hi!r} is below from = {lo!r} (a range goes from low to high)",
+        )

@@ -5,23 +5,23 @@ A scenario file (TOML) and a scenario built in Python (``wingflap.cosim.scenario
 are the same nested dictionary; both are validated here first, then against
 the FMUs by :mod:`wingflap.cosim.scenario`.  Errors come out as ``(key, message)``:
 the dotted key in the file (``connection[2].delay``) and one line saying what is
-wrong, with the closest known name for a misspelt key.  ``keys_markdown()`` is
-the table of docs/scenarios.md.
+wrong, with the closest known name for a misspelt key (:mod:`wingflap.cosim.parse`
+validates and words the errors).  ``keys_markdown()`` is the table of docs/scenarios.md.
 """
+
 from __future__ import annotations
 
 import difflib
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, ValidationError,
-                      field_validator, model_validator)
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
 
 from wingflap import units as _units
 from wingflap.paths import FLAVOURS as _BUILT_FLAVOURS
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
-FLAVOURS = tuple(_BUILT_FLAVOURS)        # what build_fmu.py makes
+FLAVOURS = tuple(_BUILT_FLAVOURS)  # what build_fmu.py makes
 
 
 def closest(name: str, names) -> str:
@@ -31,6 +31,7 @@ def closest(name: str, names) -> str:
 
 
 # ----------------------------------------------------------------- value types
+
 
 def _seconds(value):
     """A time: a number (s) or a string with a unit ('10 ms')."""
@@ -48,6 +49,8 @@ def _seconds(value):
 
 
 Time = Annotated[float, BeforeValidator(_seconds)]
+
+
 def _value(value):
     """A parameter value as written: a number, a Boolean, or a string with a unit or relative to V_F."""
     if not isinstance(value, (bool, int, float, str)):
@@ -64,15 +67,17 @@ class _Table(BaseModel):
 
 # ----------------------------------------------------------------- the tables
 
+
 class MasterSpec(_Table):
     """[master]: the time grid and the algorithm."""
+
     start: Time = Field(0.0, description="start time (s)")
     stop: Time | None = Field(None, description="the end time of the run (s); default with steps: the last until")
     step: Time | None = Field(None, description="communication step of the master (s); default 1 ms")
-    steps: list[list[Time]] | None = Field(
-        None, description="a schedule of [until, step] segments instead of one step")
+    steps: list[list[Time]] | None = Field(None, description="a schedule of [until, step] segments instead of one step")
     algorithm: Literal[ALGORITHMS] = Field(
-        "gauss-seidel", description="gauss-seidel (receivers see their senders' values of the step) or jacobi")
+        "gauss-seidel", description="gauss-seidel (receivers see their senders' values of the step) or jacobi"
+    )
     plant: str | None = Field(None, description="the instance V_F refers to (default: the one WingFlap)")
 
     @model_validator(mode="after")
@@ -84,14 +89,21 @@ class MasterSpec(_Table):
 
 class FmuSpec(_Table):
     """[fmu.NAME]: one FMU instance."""
-    fmu: str = Field(description='the model name in dist/ (e.g. "WingFlap") or a path to a .fmu '
-                                 "(relative to the scenario file)")
+
+    fmu: str = Field(
+        description='the model name in dist/ (e.g. "WingFlap") or a path to a .fmu (relative to the scenario file)'
+    )
     flavour: Literal[FLAVOURS] = Field(
-        "native", description="which build of a model name: native (C, FMI 2.0, default), pythonfmu "
-                               "(the laws in Python), or fmi3 (the native models as FMI 3.0 FMUs)")
+        "native",
+        description="which build of a model name: native (C, FMI 2.0, default), pythonfmu "
+        "(the laws in Python), or fmi3 (the native models as FMI 3.0 FMUs)",
+    )
     parameters: dict[str, Value] = Field(default_factory=dict, description="parameter and input start values")
-    step: Time | None = Field(None, description="its own communication step (s), a whole multiple of the "
-                                                "master's (multi-rate); default: the master's")
+    step: Time | None = Field(
+        None,
+        description="its own communication step (s), a whole multiple of the "
+        "master's (multi-rate); default: the master's",
+    )
 
     @field_validator("fmu")
     def _not_empty(cls, v):
@@ -102,10 +114,12 @@ class FmuSpec(_Table):
 
 class ConnectionSpec(_Table):
     """[[connection]]: an output to an input."""
+
     source: str = Field(alias="from", description='an output, "instance.variable"')
     to: str = Field(description='an input, "instance.variable" (one source per input and run)')
-    derivative: str | None = Field(None, description="an output of the source holding d(from)/dt "
-                                                     "(first-order hold: fmi2SetRealInputDerivatives)")
+    derivative: str | None = Field(
+        None, description="an output of the source holding d(from)/dt (first-order hold: fmi2SetRealInputDerivatives)"
+    )
     delay: int = Field(0, description="whole communication steps of the sender (a computational delay)")
 
     @field_validator("delay")
@@ -117,6 +131,7 @@ class ConnectionSpec(_Table):
 
 class CaseSpec(_Table):
     """[[case]]: a variant of the base scenario."""
+
     label: str = Field(description='its name in legends and file names, label = "..."')
     parameters: dict[str, Value] = Field(default_factory=dict, description='"inst.var" or shared names')
     remove: list[str] = Field(default_factory=list, description="instances left out of this case")
@@ -129,11 +144,12 @@ class CaseSpec(_Table):
 
 
 DESIGNS = ("grid", "random", "lhs", "sobol")
-MAX_RUNS = 100_000          # default sweep.max_runs: a typo in num should not start a week of runs
+MAX_RUNS = 100_000  # default sweep.max_runs: a typo in num should not start a week of runs
 
 
 class SweptSpec(_Table):
     """[sweep.parameters] NAME = {...}: one swept parameter."""
+
     values: list[Value] | None = Field(None, description="its values (grid only)")
     start: Value | None = Field(None, alias="from", description="lower end of its range")
     to: Value | None = Field(None, description="upper end of its range (>= from)")
@@ -159,19 +175,25 @@ class SweptSpec(_Table):
 
 class SweepSpec(_Table):
     """[sweep]: one parameter over values, several (grid or a sampling design), or a table of points."""
-    parameter: str | None = Field(None, description='one swept parameter: a shared name or "inst.var" '
-                                                    "(or [sweep.parameters] for several)")
+
+    parameter: str | None = Field(
+        None, description='one swept parameter: a shared name or "inst.var" (or [sweep.parameters] for several)'
+    )
     values: list[Value] | None = Field(None, description="its values (or from, to, num)")
     start: Value | None = Field(None, alias="from", description="first value of an evenly spaced sweep")
     to: Value | None = Field(None, description="last value of an evenly spaced sweep")
     num: int | None = Field(None, description="number of evenly spaced values (>= 2)")
     label: str | None = Field(None, description="its name in labels (default: the parameter)")
-    design: Literal[DESIGNS] = Field("grid", description="grid (every combination), or random, lhs, sobol "
-                                                         "(scipy.stats.qmc: samples points in the ranges)")
+    design: Literal[DESIGNS] = Field(
+        "grid",
+        description="grid (every combination), or random, lhs, sobol (scipy.stats.qmc: samples points in the ranges)",
+    )
     parameters: dict[str, SweptSpec] | None = Field(
-        None, description='several swept parameters: NAME = { from = ..., to = ..., num = N } or { values = [...] }')
+        None, description="several swept parameters: NAME = { from = ..., to = ..., num = N } or { values = [...] }"
+    )
     points: list[dict[str, Value]] | None = Field(
-        None, description='an explicit table of points: [{ V = "0.9 V_F", "ctrl.step" = "5 ms" }, ...]')
+        None, description='an explicit table of points: [{ V = "0.9 V_F", "ctrl.step" = "5 ms" }, ...]'
+    )
     samples: int | None = Field(None, description="number of points of a random, lhs or sobol design")
     seed: int = Field(0, description="seed of a random, lhs or sobol design (same seed, same points)")
     max_runs: int = Field(MAX_RUNS, description="refuse a scenario with more runs (cases x points) than this")
@@ -179,12 +201,20 @@ class SweepSpec(_Table):
     @model_validator(mode="after")
     def _one_form(self):
         one = self.parameter is not None
-        given = [k for k, v in (("parameter", one), ("parameters", self.parameters is not None),
-                                ("points", self.points is not None)) if v]
+        given = [
+            k
+            for k, v in (
+                ("parameter", one),
+                ("parameters", self.parameters is not None),
+                ("points", self.points is not None),
+            )
+            if v
+        ]
         if len(given) != 1:
-            raise ValueError("give one of parameter = \"NAME\" (with values or from, to, num), "
-                             "[sweep.parameters] or points = [...]"
-                             + (f" (got {', '.join(given)})" if given else ""))
+            raise ValueError(
+                'give one of parameter = "NAME" (with values or from, to, num), '
+                "[sweep.parameters] or points = [...]" + (f" (got {', '.join(given)})" if given else "")
+            )
         if one:
             if self.values is not None:
                 if not self.values:
@@ -197,8 +227,10 @@ class SweepSpec(_Table):
             for k in ("values", "start", "to", "num", "label"):
                 if getattr(self, k) is not None:
                     name = {"start": "from"}.get(k, k)
-                    raise ValueError(f"{name}: belongs to the one-parameter form (parameter = \"NAME\"); "
-                                     "with several, give it per parameter")
+                    raise ValueError(
+                        f'{name}: belongs to the one-parameter form (parameter = "NAME"); '
+                        "with several, give it per parameter"
+                    )
         if self.parameters is not None and not self.parameters:
             raise ValueError("parameters: expected at least one swept parameter")
         if self.points is not None:
@@ -207,12 +239,13 @@ class SweepSpec(_Table):
             names = list(self.points[0])
             for k, p in enumerate(self.points):
                 if not p or set(p) != set(names):
-                    raise ValueError(f"points: point {k} sets {sorted(p)}, point 0 sets {sorted(names)}: "
-                                     "every point sets the same parameters")
+                    raise ValueError(
+                        f"points: point {k} sets {sorted(p)}, point 0 sets {sorted(names)}: "
+                        "every point sets the same parameters"
+                    )
         sampled = self.design != "grid"
         if self.points is not None and sampled:
-            raise ValueError(f"design: {self.design!r} samples ranges; a table of points is run as given "
-                             "(drop design)")
+            raise ValueError(f"design: {self.design!r} samples ranges; a table of points is run as given (drop design)")
         if sampled and self.samples is None:
             raise ValueError(f"samples: missing (the number of points of the {self.design} design)")
         if not sampled and self.samples is not None:
@@ -226,21 +259,30 @@ class SweepSpec(_Table):
 
 class PlotSpec(_Table):
     """[plot]: the figure of a run or of the variants overlaid."""
+
     variables: list[str] | None = Field(None, description="one panel each (default: the first 4 recorded)")
     units: dict[str, str] = Field(default_factory=dict, description="display unit per variable (pint)")
     title: str = Field("", description="figure title (default: the description)")
     labels: dict[str, str] = Field(default_factory=dict, description="axis label per variable")
-    map: str | None = Field(None, description="the summary column a sweep's map shows, without its unit "
-                                              "(default: the tail ratio of the first plotted variable)")
-    boundary: float | None = Field(None, description="the level of the map drawn as its boundary "
-                                                     "(default 0.999 for a tail ratio: the peak is in the last quarter)")
+    map: str | None = Field(
+        None,
+        description="the summary column a sweep's map shows, without its unit "
+        "(default: the tail ratio of the first plotted variable)",
+    )
+    boundary: float | None = Field(
+        None,
+        description="the level of the map drawn as its boundary "
+        "(default 0.999 for a tail ratio: the peak is in the last quarter)",
+    )
 
 
 class MetricsSpec(_Table):
     """[metrics]: what the summaries compute."""
+
     decay_fraction: float = Field(0.1, description="decay time threshold, a fraction of the peak, in (0, 1)")
-    control: str | None = Field(None, description="the control signal for peak u and energy "
-                                                  "(default: the plant's u when something drives it)")
+    control: str | None = Field(
+        None, description="the control signal for peak u and energy (default: the plant's u when something drives it)"
+    )
 
     @field_validator("decay_fraction", mode="before")
     def _fraction(cls, v):
@@ -250,17 +292,22 @@ class MetricsSpec(_Table):
 
 
 STORES = ("auto", "files", "parquet")
-STORE_AUTO_RUNS = 64        # "auto": the Parquet store above this many runs, else a CSV + JSON per run
+STORE_AUTO_RUNS = 64  # "auto": the Parquet store above this many runs, else a CSV + JSON per run
 
 
 class ResultsSpec(_Table):
     """[results]: how a results folder stores the runs."""
+
     store: Literal[STORES] = Field(
-        "auto", description=f"files (a CSV + JSON per run), parquet (summary.parquet + histories.parquet) "
-                            f"or auto (parquet above {STORE_AUTO_RUNS} runs)")
+        "auto",
+        description=f"files (a CSV + JSON per run), parquet (summary.parquet + histories.parquet) "
+        f"or auto (parquet above {STORE_AUTO_RUNS} runs)",
+    )
     record_interval: int | Time | None = Field(
-        None, description='store every N-th communication point (an integer) or one per interval ("5 ms"); '
-                          "metrics use every point")
+        None,
+        description='store every N-th communication point (an integer) or one per interval ("5 ms"); '
+        "metrics use every point",
+    )
 
     @field_validator("record_interval", mode="before")
     def _interval(cls, v):
@@ -278,17 +325,20 @@ class ResultsSpec(_Table):
 
 class OutputSpec(_Table):
     """[output] (old place of record)."""
+
     record: list[str] | None = None
 
 
 class ScenarioSpec(_Table):
     """A scenario: the top level of the file."""
+
     name: str | None = Field(None, description="the results folder name (default: the file name)")
     description: str = Field("", description="one line; the default figure title")
     record: list[str] | None = Field(None, description="recorded variables (default: every Real output)")
     master: MasterSpec = Field(default_factory=MasterSpec, description="[master] table")
-    parameters: dict[str, Value] = Field(default_factory=dict, description="shared: set in every instance "
-                                                                            "that has the name")
+    parameters: dict[str, Value] = Field(
+        default_factory=dict, description="shared: set in every instance that has the name"
+    )
     fmu: dict[str, FmuSpec] = Field(description='the FMU instances: [fmu.NAME] tables with fmu = "WingFlap"')
     connection: list[ConnectionSpec] = Field(default_factory=list, description="[[connection]] tables")
     case: list[CaseSpec] = Field(default_factory=list, description="[[case]] tables")
@@ -314,132 +364,32 @@ class ScenarioSpec(_Table):
         return v
 
 
-# ----------------------------------------------------------------- errors
-
-class FormatError(ValueError):
-    """The first problem of a scenario dictionary: ``key`` (dotted) and ``message``."""
-
-    def __init__(self, key: str, message: str):
-        self.key, self.message = key, message
-        super().__init__(f"{key}: {message}" if key else message)
-
-
-def _key(loc) -> str:
-    """A pydantic location as the dotted key of the file: connection[2].from."""
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else ("." if out else "") + str(part)
-    return out
-
-
-def _inner(annotation):
-    """(the model class inside an annotation, whether it sits in a dict's values)."""
-    import typing
-    if typing.get_origin(annotation) is dict:
-        return _inner(typing.get_args(annotation)[1])[0], True
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return annotation, False
-    for a in typing.get_args(annotation):      # Optional[...], list[...]
-        inner, in_dict = _inner(a)
-        if inner is not None:
-            return inner, in_dict
-    return None, False
-
-
-def _model_at(loc):
-    """The table (pydantic model class) at a location of the file; None if not a table."""
-    model, skip_key = ScenarioSpec, False
-    for part in loc:
-        if model is None:
-            return None
-        if isinstance(part, int):
-            continue
-        if skip_key:                   # a dict key (an instance name): stay on its value's model
-            skip_key = False
-            continue
-        field = _field(model, part)
-        if field is None:
-            return None
-        model, skip_key = _inner(field.annotation)
-    return None if skip_key else model
-
-
-def _field(model, name):
-    """A model's field by name or alias."""
-    f = model.model_fields.get(name)
-    return f if f is not None else next((f for f in model.model_fields.values() if f.alias == name), None)
-
-
-def _field_names(model) -> list:
-    return [f.alias or n for n, f in model.model_fields.items() if n != "output"]
-
-
-def _translate(e: ValidationError) -> FormatError:
-    err = e.errors()[0]
-    loc, kind, value = tuple(err["loc"]), err["type"], err.get("input")
-    # dict[str, FmuSpec] puts the instance name into loc: keep it in the key
-    key = _key(loc)
-    if kind == "extra_forbidden":
-        parent = _model_at(loc[:-1])
-        names = _field_names(parent) if parent else []
-        return FormatError(key, f"unknown key{closest(loc[-1], names)}"
-                           + (f" (known: {', '.join(names)})" if names else ""))
-    if kind == "missing":
-        parent = _model_at(loc[:-1])
-        field = _field(parent, loc[-1]) if parent else None
-        what = f" ({field.description})" if field is not None and field.description else ""
-        if loc == ("fmu",):
-            return FormatError(key, 'no FMU instances: add [fmu.NAME] tables with fmu = "WingFlap"')
-        return FormatError(key, f"missing{what}")
-    if kind == "literal_error":
-        expected = err.get("ctx", {}).get("expected", "")
-        return FormatError(key, f"{value!r} is not one of {expected.replace(chr(39), '')}")
-    if kind in ("value_error", "assertion_error"):
-        msg = str(err.get("ctx", {}).get("error", err["msg"]))
-        # a model-level check names its own key: "values: expected ..." -> sweep.values
-        head, sep, rest = msg.partition(": ")
-        parent = _model_at(loc)
-        if sep and parent is not None and head in _field_names(parent):
-            return FormatError(_key(loc + (head,)), rest)
-        return FormatError(key, msg)
-    expected = {"string_type": "a string", "int_type": "an integer", "float_type": "a number",
-                "bool_type": "true or false", "list_type": "a list", "dict_type": "a table",
-                "model_type": "a table", "model_attributes_type": "a table"}.get(kind)
-    if expected is None and kind.endswith("_type"):
-        expected = kind[:-5].replace("_", " ")
-    if kind.startswith("int_") and kind != "int_type":
-        expected = "an integer"
-    return FormatError(key, f"expected {expected or err['msg']}, got {value!r}")
-
-
-def parse(raw: Any) -> ScenarioSpec:
-    """The validated ScenarioSpec of a scenario dictionary (FormatError on the first problem)."""
-    if isinstance(raw, ScenarioSpec):
-        return raw
-    if not isinstance(raw, dict):
-        raise FormatError("", f"expected a table of scenario keys, got {type(raw).__name__}")
-    if not raw:
-        raise FormatError("", "the scenario is empty: it needs [master] stop = ... and [fmu.NAME] tables")
-    try:
-        return ScenarioSpec.model_validate(raw)
-    except ValidationError as e:
-        raise _translate(e) from None
-
-
 # ----------------------------------------------------------------- docs
+
 
 def keys_markdown() -> str:
     """The table of every key of the format (docs/scenarios.md)."""
     rows = ["| key | default | meaning |", "|---|---|---|"]
-    tables = [("", ScenarioSpec), ("master.", MasterSpec), ("fmu.NAME.", FmuSpec),
-              ("connection[].", ConnectionSpec), ("case[].", CaseSpec), ("sweep.", SweepSpec),
-              ("sweep.parameters.NAME.", SweptSpec), ("plot.", PlotSpec), ("metrics.", MetricsSpec),
-              ("results.", ResultsSpec)]
+    tables = [
+        ("", ScenarioSpec),
+        ("master.", MasterSpec),
+        ("fmu.NAME.", FmuSpec),
+        ("connection[].", ConnectionSpec),
+        ("case[].", CaseSpec),
+        ("sweep.", SweepSpec),
+        ("sweep.parameters.NAME.", SweptSpec),
+        ("plot.", PlotSpec),
+        ("metrics.", MetricsSpec),
+        ("results.", ResultsSpec),
+    ]
     for prefix, model in tables:
         for name, f in model.model_fields.items():
             if model is ScenarioSpec and name == "output":
                 continue
-            default = "required" if f.is_required() else (
-                "" if f.default is None or f.default_factory is not None else f"`{f.default!r}`")
+            default = (
+                "required"
+                if f.is_required()
+                else ("" if f.default is None or f.default_factory is not None else f"`{f.default!r}`")
+            )
             rows.append(f"| `{prefix}{f.alias or name}` | {default} | {f.description or ''} |")
     return "\n".join(rows) + "\n"

@@ -5,6 +5,7 @@ Both make the same FMI calls with the same values (bit-identical results,
 tests/test_master.py); ``auto`` falls back to the Python loop with one RuntimeWarning
 per process when no C compiler is there (docs/master.md, "Loops").
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -15,9 +16,15 @@ from wingflap.cosim.plan import RunError, _CFmu, _CLink, _CPlan, _CRecord, _Plan
 from wingflap.fmi.adapter_fmi3 import fmi3_trampolines
 
 LOOPS = ("auto", "native", "python")
-CHUNK = 1 << 16      # master steps per native call: Ctrl-C is seen between calls
-_CALL_NAMES = ("fmi2GetReal", "fmi2GetReal (derivative)", "fmi2SetReal", "fmi2SetRealInputDerivatives",
-               "fmi2DoStep", "fmi2GetReal (record)")   # cosim_loop.c's CALL_* codes
+CHUNK = 1 << 16  # master steps per native call: Ctrl-C is seen between calls
+_CALL_NAMES = (
+    "fmi2GetReal",
+    "fmi2GetReal (derivative)",
+    "fmi2SetReal",
+    "fmi2SetRealInputDerivatives",
+    "fmi2DoStep",
+    "fmi2GetReal (record)",
+)  # cosim_loop.c's CALL_* codes
 
 
 def _python_loop(plan: _Plan, on_step):
@@ -93,9 +100,9 @@ def _python_loop(plan: _Plan, on_step):
                 st = s.get_real(s.c, rec.vr_c, len(rec.vr), rec.buf)
                 if st > 1:
                     raise plan.fail(rec.fmu, "fmi2GetReal (record)", st, row)
-                data[row, rec.col:b] = rec.view
+                data[row, rec.col : b] = rec.view
             else:
-                data[row, rec.col:b] = data[row - 1, rec.col:b]
+                data[row, rec.col : b] = data[row - 1, rec.col : b]
 
     begin_step(0)
     for i in order:
@@ -141,18 +148,24 @@ def native_loop():
     if "error" in _NATIVE:
         raise _NATIVE["error"]
     from wingflap.fmi import host
+
     try:
         lib = ctypes.CDLL(str(host.compile_cosim_loop()))
         lib.wf_loop_layout.restype = ctypes.c_int64
         lib.wf_loop_layout.argtypes = [ctypes.c_int64]
-        for which, (name, t) in enumerate((("wf_fmu_t", _CFmu), ("wf_link_t", _CLink),
-                                           ("wf_record_t", _CRecord), ("wf_plan_t", _CPlan))):
+        for which, (name, t) in enumerate(
+            (("wf_fmu_t", _CFmu), ("wf_link_t", _CLink), ("wf_record_t", _CRecord), ("wf_plan_t", _CPlan))
+        ):
             size = lib.wf_loop_layout(which)
             if size != ctypes.sizeof(t):
-                raise RuntimeError(f"cosim_loop.c's {name} has {size} bytes, plan.py's mirror "
-                                   f"{ctypes.sizeof(t)}: the two layouts differ")
-        for fn, args in (("wf_loop_start", [ctypes.POINTER(_CPlan)]),
-                         ("wf_loop_run", [ctypes.POINTER(_CPlan), ctypes.c_int64, ctypes.c_int64])):
+                raise RuntimeError(
+                    f"cosim_loop.c's {name} has {size} bytes, plan.py's mirror "
+                    f"{ctypes.sizeof(t)}: the two layouts differ"
+                )
+        for fn, args in (
+            ("wf_loop_start", [ctypes.POINTER(_CPlan)]),
+            ("wf_loop_run", [ctypes.POINTER(_CPlan), ctypes.c_int64, ctypes.c_int64]),
+        ):
             getattr(lib, fn).argtypes = args
             getattr(lib, fn).restype = ctypes.c_int
     except (OSError, RuntimeError) as e:
@@ -199,6 +212,10 @@ def _choose_loop(loop, fmi3=()):
             raise RunError(f"the compiled step loop is unavailable: {e}") from None
         if not _NATIVE.get("warned"):
             _NATIVE["warned"] = True
-            warnings.warn(f"wingflap.cosim.master: the compiled step loop is unavailable ({e}); "
-                          "running the Python loop (same results, slower)", RuntimeWarning, stacklevel=3)
+            warnings.warn(
+                f"wingflap.cosim.master: the compiled step loop is unavailable ({e}); "
+                "running the Python loop (same results, slower)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
         return "python", None

@@ -11,6 +11,7 @@ the instance, the call, the time and the FMU's last log lines. The set-up is
 :mod:`wingflap.cosim.loops`. The specification (step semantics, the value on a link,
 delays, input derivatives, recording, FMI 3.0, loops): docs/master.md.
 """
+
 from __future__ import annotations
 
 import time as _time
@@ -38,8 +39,11 @@ def run(scenario: Scenario, out_dir=None, plot: bool = True, on_step=None, loop:
     """
     sc = scenario
     if not sc.is_concrete:
-        raise ScenarioError(sc.file, "case" if sc.cases else "sweep",
-                            f"{len(sc.variants())} runs: use scenario.variants() or wingflap.cosim.sweep.run_all")
+        raise ScenarioError(
+            sc.file,
+            "case" if sc.cases else "sweep",
+            f"{len(sc.variants())} runs: use scenario.variants() or wingflap.cosim.sweep.run_all",
+        )
     order = step_order(sc) if sc.algorithm == "gauss-seidel" else list(sc.fmus)
     kind, lib = _choose_loop(loop, [n for n, i in sc.fmus.items() if i.model.is_fmi3])
     t_wall = _time.perf_counter()
@@ -69,13 +73,14 @@ def run(scenario: Scenario, out_dir=None, plot: bool = True, on_step=None, loop:
     if not np.all(np.isfinite(data)):
         bad = names[int(np.nonzero(~np.isfinite(data).all(axis=0))[0][0])]
         raise RunError(f"{sc.name} [{sc.label}]: {bad} became non-finite")
-    metrics = _results.run_metrics(grid, names, data, sc.metrics.get("control"),
-                                   sc.metrics.get("decay_fraction", 0.1))
+    metrics = _results.run_metrics(grid, names, data, sc.metrics.get("control"), sc.metrics.get("decay_fraction", 0.1))
     metrics["steps"] = plan.N
     metrics["loop"] = kind
     from wingflap.cosim import outputs as _outputs
-    res = RunResult(sc.name, sc.label, grid, names, data, metrics, sc.as_dict(), {}, elapsed,
-                    units=_outputs.units_of(sc))
+
+    res = RunResult(
+        sc.name, sc.label, grid, names, data, metrics, sc.as_dict(), {}, elapsed, units=_outputs.units_of(sc)
+    )
     if out_dir is not None:
         _outputs.write_run(res, sc, Path(out_dir), plot=plot)
     return res

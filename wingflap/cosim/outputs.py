@@ -8,6 +8,7 @@ single run ``<stem>.png``; for several, ``summary.csv`` / ``summary.json``
 and, for a sweep, ``<name>_sweep.png`` (metrics vs the swept parameter).
 Written into a :class:`wingflap.results.files.ResultsFolder`.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -19,7 +20,7 @@ from wingflap.results import files as _files
 from wingflap.results import plots as _plots
 
 METRIC_NAMES = _files.METRIC_NAMES
-TERMINAL_RUNS = 12      # runs printed on the terminal; the rest are in the summary
+TERMINAL_RUNS = 12  # runs printed on the terminal; the rest are in the summary
 
 
 def units_of(sc: Scenario) -> dict:
@@ -60,8 +61,9 @@ def run_stem(sc_or_label) -> str:
     return safe or "run"
 
 
-def write_run(res, sc: Scenario, folder: Path, plot: bool = True, stem: str | None = None,
-              final: Path | None = None) -> dict:
+def write_run(
+    res, sc: Scenario, folder: Path, plot: bool = True, stem: str | None = None, final: Path | None = None
+) -> dict:
     """CSV + JSON (+ PNG) of one run into folder; {"csv": path, ...}.
 
     final: where the folder will be once complete (a ResultsFolder's target): the
@@ -75,14 +77,28 @@ def write_run(res, sc: Scenario, folder: Path, plot: bool = True, stem: str | No
     _files.write_csv(files["csv"], res.time, res.names, res.data, res.units)
     if plot:
         files["png"] = folder / f"{stem}.png"
-        _plots.plot_runs(files["png"], [res], sc.plot["variables"], sc.plot["units"], res.units,
-                         title=f"{sc.title()} {res.label}".strip(), labels=sc.plot.get("labels"))
+        _plots.plot_runs(
+            files["png"],
+            [res],
+            sc.plot["variables"],
+            sc.plot["units"],
+            res.units,
+            title=f"{sc.title()} {res.label}".strip(),
+            labels=sc.plot.get("labels"),
+        )
     res.files = {k: str(final / v.name) for k, v in files.items()}
-    _files.write_json(files["json"], {
-        "scenario": res.scenario, "units": {n: _units.unit_label(u) for n, u in res.units.items()},
-        "metrics": res.metrics, "elapsed_s": res.elapsed_s, "files": res.files,
-        "metric_definitions": "SI; see wingflap/results/run.py; control_energy = sum u_k^2 h_k "
-                              "(u held over each step), rms over the run (trapezoidal)"})
+    _files.write_json(
+        files["json"],
+        {
+            "scenario": res.scenario,
+            "units": {n: _units.unit_label(u) for n, u in res.units.items()},
+            "metrics": res.metrics,
+            "elapsed_s": res.elapsed_s,
+            "files": res.files,
+            "metric_definitions": "SI; see wingflap/results/run.py; control_energy = sum u_k^2 h_k "
+            "(u held over each step), rms over the run (trapezoidal)",
+        },
+    )
     return files
 
 
@@ -103,8 +119,9 @@ def store_row(sc: Scenario, r, variables=None) -> tuple:
     return row, meta
 
 
-def write_summary(sc: Scenario, results: list, folder: Path, plot: bool = True,
-                  final: Path | None = None, rows: list | None = None) -> dict:
+def write_summary(
+    sc: Scenario, results: list, folder: Path, plot: bool = True, final: Path | None = None, rows: list | None = None
+) -> dict:
     """summary.csv / summary.json, the overlay and the sweep figure of several runs
     (final: as for write_run; rows: summary_rows(sc, results) if the caller has them)."""
     folder = Path(folder)
@@ -114,17 +131,40 @@ def write_summary(sc: Scenario, results: list, folder: Path, plot: bool = True,
     _files.write_table(folder / "summary.csv", rows)
     files["summary_csv"] = str(final / "summary.csv")
     files["summary_json"] = str(final / "summary.json")
-    _files.write_json(folder / "summary.json", {
-        "scenario": sc.name, "file": str(sc.file), "description": sc.description,
-        "overrides": sc.overrides, "V_F_m_s": sc.V_F,
-        "display_units": {q: _units.display(results[0].units.get(q), sc.plot["units"].get(q))[1]
-                          for q in sc.plot["variables"]},
-        "rows": rows,
-        "runs": [{"label": r.label, "scenario": r.scenario, "metrics": r.metrics,
-                  "files": r.files, "elapsed_s": r.elapsed_s} for r in results]})
+    _files.write_json(
+        folder / "summary.json",
+        {
+            "scenario": sc.name,
+            "file": str(sc.file),
+            "description": sc.description,
+            "overrides": sc.overrides,
+            "V_F_m_s": sc.V_F,
+            "display_units": {
+                q: _units.display(results[0].units.get(q), sc.plot["units"].get(q))[1] for q in sc.plot["variables"]
+            },
+            "rows": rows,
+            "runs": [
+                {
+                    "label": r.label,
+                    "scenario": r.scenario,
+                    "metrics": r.metrics,
+                    "files": r.files,
+                    "elapsed_s": r.elapsed_s,
+                }
+                for r in results
+            ],
+        },
+    )
     if plot:
-        _plots.plot_runs(folder / f"{sc.name}.png", results, sc.plot["variables"], sc.plot["units"],
-                         results[0].units, title=sc.title(), labels=sc.plot.get("labels"))
+        _plots.plot_runs(
+            folder / f"{sc.name}.png",
+            results,
+            sc.plot["variables"],
+            sc.plot["units"],
+            results[0].units,
+            title=sc.title(),
+            labels=sc.plot.get("labels"),
+        )
         files["png"] = str(final / f"{sc.name}.png")
     if plot and sc.sweep is not None and len(sc.sweep.points) > 1:
         columns = {k: [r.get(k) for r in rows] for r0 in rows[:1] for k in r0}
@@ -148,6 +188,7 @@ def terminal_lines(sc: Scenario, results: list, total: int | None = None) -> lis
 
     def num(x, u):
         return f"{x:.4g}" if u in ("1", "") else f"{x:.4g} {u}"
+
     for r in results[:TERMINAL_RUNS]:
         if not r.units:
             r.units = units_of(sc)

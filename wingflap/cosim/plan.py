@@ -7,6 +7,7 @@ write: links with their delays and derivatives, records, the time grid and the
 result buffer, also as the C structures of wingflap/fmi/host/cosim_loop.c. The
 semantics they implement: docs/master.md.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -27,13 +28,14 @@ class RunError(RuntimeError):
 
 # ------------------------------------------------------------------ ordering
 
+
 def step_order(sc: Scenario) -> list:
     """Instance names in Gauss-Seidel step order (docs/master.md)."""
     names = list(sc.fmus)
-    before = {n: set() for n in names}        # before[R] = instances that must step before R
+    before = {n: set() for n in names}  # before[R] = instances that must step before R
     why = {}
     for c in sc.connections:
-        if c.delay:          # a value from an earlier period: no constraint
+        if c.delay:  # a value from an earlier period: no constraint
             continue
         s, y = c.src
         r, _ = c.dst
@@ -47,9 +49,13 @@ def step_order(sc: Scenario) -> list:
         if not ready:
             left = [n for n in names if n not in done]
             chain = [why[(a, b)] for b in left for a in before[b] if a in left]
-            raise ScenarioError(sc.file, "connection",
-                                "the connections form an algebraic loop (cannot order the steps): "
-                                + "; ".join(chain) + " (a delay = 1 on one of them breaks it)")
+            raise ScenarioError(
+                sc.file,
+                "connection",
+                "the connections form an algebraic loop (cannot order the steps): "
+                + "; ".join(chain)
+                + " (a delay = 1 on one of them breaks it)",
+            )
         order.append(ready[0])
         done.add(ready[0])
     return order
@@ -57,19 +63,25 @@ def step_order(sc: Scenario) -> list:
 
 def _feeds_through(sc: Scenario, inst: str, var: str) -> bool:
     dep = sc.fmus[inst].model.variables[var].depends_on_inputs
-    return dep is None or bool(dep)     # unknown: assume it does (the safe order)
+    return dep is None or bool(dep)  # unknown: assume it does (the safe order)
 
 
 # ------------------------------------------------------------------- slaves
 
 # The FMI 3.0 call behind each FMI 2.0 call name the master reports.
-_FMI3_CALLS = (("fmi2GetReal", "fmi3GetFloat64"), ("fmi2SetRealInputDerivatives", "fmi3SetFloat64 (der inputs)"),
-               ("fmi2SetReal", "fmi3SetFloat64"), ("fmi2SetInteger", "fmi3SetInt32"),
-               ("fmi2SetBoolean", "fmi3SetBoolean"), ("fmi2SetString", "fmi3SetString"),
-               ("fmi2DoStep", "fmi3DoStep"), ("fmi2Instantiate", "fmi3InstantiateCoSimulation"),
-               ("fmi2SetupExperiment", "fmi3EnterInitializationMode (start, stop)"),
-               ("fmi2EnterInitializationMode", "fmi3EnterInitializationMode"),
-               ("fmi2ExitInitializationMode", "fmi3ExitInitializationMode"))
+_FMI3_CALLS = (
+    ("fmi2GetReal", "fmi3GetFloat64"),
+    ("fmi2SetRealInputDerivatives", "fmi3SetFloat64 (der inputs)"),
+    ("fmi2SetReal", "fmi3SetFloat64"),
+    ("fmi2SetInteger", "fmi3SetInt32"),
+    ("fmi2SetBoolean", "fmi3SetBoolean"),
+    ("fmi2SetString", "fmi3SetString"),
+    ("fmi2DoStep", "fmi3DoStep"),
+    ("fmi2Instantiate", "fmi3InstantiateCoSimulation"),
+    ("fmi2SetupExperiment", "fmi3EnterInitializationMode (start, stop)"),
+    ("fmi2EnterInitializationMode", "fmi3EnterInitializationMode"),
+    ("fmi2ExitInitializationMode", "fmi3ExitInitializationMode"),
+)
 
 
 class _Slave:
@@ -82,7 +94,7 @@ class _Slave:
         cls = Fmu3Slave if self.fmi3 else _fmi.Fmu2Slave
         try:
             self.fmu = cls(inst.path, inst.model.guid, inst.model.model_identifier, inst.name)
-        except Exception as e:      # no binary for this platform, a library that does not load
+        except Exception as e:  # no binary for this platform, a library that does not load
             raise RunError(f"{inst.name}: cannot load {inst.path}: {e}") from None
         self.log = self.fmu.log
         self.get_real = self.fmu.get_real
@@ -100,10 +112,10 @@ class _Slave:
         self.call("fmi2SetupExperiment", self.fmu.setup_experiment, start, stop)
 
     def fail(self, what: str, status, t=None) -> RunError:
-        if self.fmi3:     # the loops name FMI 2.0 calls: say which FMI 3.0 call failed
+        if self.fmi3:  # the loops name FMI 2.0 calls: say which FMI 3.0 call failed
             for a, b in _FMI3_CALLS:
                 what = what.replace(a, b)
-            self.fmu.step_note()     # why a step of the compiled loop was discarded, into the log
+            self.fmu.step_note()  # why a step of the compiled loop was discarded, into the log
         when = f" at t = {t:.6g} s" if t is not None else ""
         tail = "\n  ".join(self.log[-8:]) or "(the FMU logged nothing)"
         return RunError(f"{self.name}: {what} returned {_fmi.status_name(status)}{when}; FMU log:\n  {tail}")
@@ -134,38 +146,79 @@ _PVR = ctypes.POINTER(ctypes.c_uint)
 _PD = ctypes.POINTER(ctypes.c_double)
 
 
-class _CFmu(ctypes.Structure):      # wf_fmu_t in cosim_loop.c
-    _fields_ = [("c", ctypes.c_void_p), ("get_real", ctypes.c_void_p), ("set_real", ctypes.c_void_p),
-                ("do_step", ctypes.c_void_p), ("set_der", ctypes.c_void_p), ("ratio", _P64),
-                ("n_in", ctypes.c_int64), ("in_", _P64), ("n_pre", ctypes.c_int64), ("pre", _P64),
-                ("n_post", ctypes.c_int64), ("post", _P64),
-                ("next", ctypes.c_int64), ("count", ctypes.c_int64), ("due", ctypes.c_int64)]
+class _CFmu(ctypes.Structure):  # wf_fmu_t in cosim_loop.c
+    _fields_ = [
+        ("c", ctypes.c_void_p),
+        ("get_real", ctypes.c_void_p),
+        ("set_real", ctypes.c_void_p),
+        ("do_step", ctypes.c_void_p),
+        ("set_der", ctypes.c_void_p),
+        ("ratio", _P64),
+        ("n_in", ctypes.c_int64),
+        ("in_", _P64),
+        ("n_pre", ctypes.c_int64),
+        ("pre", _P64),
+        ("n_post", ctypes.c_int64),
+        ("post", _P64),
+        ("next", ctypes.c_int64),
+        ("count", ctypes.c_int64),
+        ("due", ctypes.c_int64),
+    ]
 
 
-class _CLink(ctypes.Structure):     # wf_link_t
-    _fields_ = [("sender", ctypes.c_int64), ("receiver", ctypes.c_int64),
-                ("n", ctypes.c_int64), ("src_vr", _PVR), ("dst_vr", _PVR),
-                ("nd", ctypes.c_int64), ("dsrc_vr", _PVR), ("ddst_vr", _PVR),
-                ("dorder", ctypes.POINTER(ctypes.c_int)), ("dvalue", _P64),
-                ("delay", ctypes.c_int64), ("width", ctypes.c_int64), ("ring", _PD),
-                ("initial", _PD), ("scratch", _PD), ("t_fetch", ctypes.c_double)]
+class _CLink(ctypes.Structure):  # wf_link_t
+    _fields_ = [
+        ("sender", ctypes.c_int64),
+        ("receiver", ctypes.c_int64),
+        ("n", ctypes.c_int64),
+        ("src_vr", _PVR),
+        ("dst_vr", _PVR),
+        ("nd", ctypes.c_int64),
+        ("dsrc_vr", _PVR),
+        ("ddst_vr", _PVR),
+        ("dorder", ctypes.POINTER(ctypes.c_int)),
+        ("dvalue", _P64),
+        ("delay", ctypes.c_int64),
+        ("width", ctypes.c_int64),
+        ("ring", _PD),
+        ("initial", _PD),
+        ("scratch", _PD),
+        ("t_fetch", ctypes.c_double),
+    ]
 
 
-class _CRecord(ctypes.Structure):   # wf_record_t
-    _fields_ = [("fmu", ctypes.c_int64), ("n", ctypes.c_int64), ("vr", _PVR), ("col", ctypes.c_int64),
-                ("at_point", ctypes.c_int64)]
+class _CRecord(ctypes.Structure):  # wf_record_t
+    _fields_ = [
+        ("fmu", ctypes.c_int64),
+        ("n", ctypes.c_int64),
+        ("vr", _PVR),
+        ("col", ctypes.c_int64),
+        ("at_point", ctypes.c_int64),
+    ]
 
 
-class _CPlan(ctypes.Structure):     # wf_plan_t
-    _fields_ = [("n_fmus", ctypes.c_int64), ("fmus", ctypes.POINTER(_CFmu)),
-                ("n_order", ctypes.c_int64), ("order", _P64),
-                ("links", ctypes.POINTER(_CLink)),
-                ("n_records", ctypes.c_int64), ("records", ctypes.POINTER(_CRecord)),
-                ("jacobi", ctypes.c_int64), ("n_steps", ctypes.c_int64), ("grid", _PD),
-                ("n_segments", ctypes.c_int64), ("segment_end", _P64), ("segment", ctypes.c_int64),
-                ("data", _PD), ("n_cols", ctypes.c_int64),
-                ("err_fmu", ctypes.c_int64), ("err_call", ctypes.c_int64),
-                ("err_status", ctypes.c_int64), ("err_step", ctypes.c_int64)]
+class _CPlan(ctypes.Structure):  # wf_plan_t
+    _fields_ = [
+        ("n_fmus", ctypes.c_int64),
+        ("fmus", ctypes.POINTER(_CFmu)),
+        ("n_order", ctypes.c_int64),
+        ("order", _P64),
+        ("links", ctypes.POINTER(_CLink)),
+        ("n_records", ctypes.c_int64),
+        ("records", ctypes.POINTER(_CRecord)),
+        ("jacobi", ctypes.c_int64),
+        ("n_steps", ctypes.c_int64),
+        ("grid", _PD),
+        ("n_segments", ctypes.c_int64),
+        ("segment_end", _P64),
+        ("segment", ctypes.c_int64),
+        ("data", _PD),
+        ("n_cols", ctypes.c_int64),
+        ("err_fmu", ctypes.c_int64),
+        ("err_call", ctypes.c_int64),
+        ("err_status", ctypes.c_int64),
+        ("err_step", ctypes.c_int64),
+    ]
 
 
 def _ints(values, ctype=ctypes.c_int64):
@@ -180,13 +233,13 @@ class _Link:
 
     sender: int
     receiver: int
-    at_start: bool            # read at the start of the master step (else right after the sender steps)
+    at_start: bool  # read at the start of the master step (else right after the sender steps)
     delay: int
-    src: list                 # value references
+    src: list  # value references
     dst: list
     d_src: list = field(default_factory=list)
     d_dst: list = field(default_factory=list)
-    d_value: list = field(default_factory=list)   # index in src of the value each derivative belongs to
+    d_value: list = field(default_factory=list)  # index in src of the value each derivative belongs to
 
     def allocate(self):
         n, nd = len(self.src), len(self.d_src)
@@ -199,9 +252,13 @@ class _Link:
         self.ring = (D * ((self.delay + 1) * self.width))()
         size = ctypes.sizeof(D)
         # (values, derivatives) views of every ring slot
-        self.slots = [((D * n).from_buffer(self.ring, j * self.width * size),
-                       (D * max(1, nd)).from_buffer(self.ring, (j * self.width + n) * size) if nd else None)
-                      for j in range(self.delay + 1)]
+        self.slots = [
+            (
+                (D * n).from_buffer(self.ring, j * self.width * size),
+                (D * max(1, nd)).from_buffer(self.ring, (j * self.width + n) * size) if nd else None,
+            )
+            for j in range(self.delay + 1)
+        ]
         self.initial = (D * n)()
         self.scratch = (D * n)()
         self.t_fetch = 0.0
@@ -210,10 +267,10 @@ class _Link:
 @dataclass
 class _Record:
     fmu: int
-    names: list               # "inst.var"
+    names: list  # "inst.var"
     vr: list
     col: int
-    at_point: bool            # refreshed at the FMU's communication points (else when it steps)
+    at_point: bool  # refreshed at the FMU's communication points (else when it steps)
 
 
 class _Plan:
@@ -242,8 +299,11 @@ class _Plan:
         for c in sc.connections:
             (s, y), (r, u) = c.src, c.dst
             if c.derivative and c.delay:
-                raise ScenarioError(sc.file, "connection", f"{c.source} -> {c.target}: a delayed connection "
-                                    "cannot also pass a derivative")
+                raise ScenarioError(
+                    sc.file,
+                    "connection",
+                    f"{c.source} -> {c.target}: a delayed connection cannot also pass a derivative",
+                )
             at_start = self.jacobi or not _feeds_through(sc, s, y)
             key = (s, r, at_start, int(c.delay))
             lk = groups.get(key)
@@ -264,8 +324,7 @@ class _Plan:
         n = len(self.names)
         self.inputs = [[j for j, lk in enumerate(self.links) if lk.receiver == i] for i in range(n)]
         self.pre = [[j for j, lk in enumerate(self.links) if lk.sender == i and lk.at_start] for i in range(n)]
-        self.post = [[j for j, lk in enumerate(self.links) if lk.sender == i and not lk.at_start]
-                     for i in range(n)]
+        self.post = [[j for j, lk in enumerate(self.links) if lk.sender == i and not lk.at_start] for i in range(n)]
 
     def read_initial_outputs(self):
         """The senders' outputs after initialisation, for delayed links (before any exchange)."""
@@ -293,8 +352,9 @@ class _Plan:
                 parts = [(vars_, False)]
             for vs, at_point in parts:
                 if vs:
-                    self.records.append(_Record(i, [f"{name}.{v}" for v in vs],
-                                                [info[v].value_reference for v in vs], col, at_point))
+                    self.records.append(
+                        _Record(i, [f"{name}.{v}" for v in vs], [info[v].value_reference for v in vs], col, at_point)
+                    )
                     col += len(vs)
         self.columns = [q for rec in self.records for q in rec.names]
         self.data = np.empty((self.N + 1, col))
@@ -343,8 +403,13 @@ class _Plan:
         records = (_CRecord * max(1, len(self.records)))()
         for g, rec in enumerate(self.records):
             R = records[g]
-            R.fmu, R.n, R.vr, R.col, R.at_point = rec.fmu, len(rec.vr), ctypes.cast(rec.vr_c, _PVR), rec.col, \
-                int(rec.at_point)
+            R.fmu, R.n, R.vr, R.col, R.at_point = (
+                rec.fmu,
+                len(rec.vr),
+                ctypes.cast(rec.vr_c, _PVR),
+                rec.col,
+                int(rec.at_point),
+            )
         keep += [fmus, links, records]
         p = _CPlan()
         p.n_fmus, p.fmus = len(self.slaves), fmus

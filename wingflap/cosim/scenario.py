@@ -24,6 +24,7 @@ Precedence of values in a run: shared [parameters] < [fmu.X.parameters] <
 case parameters < sweep point < overrides (``--set``).  An override of a
 swept parameter is refused (it would make every sweep point the same run).
 """
+
 from __future__ import annotations
 
 import os
@@ -36,8 +37,10 @@ import numpy as np
 from wingflap import units as _units
 from wingflap.cosim import designs as _designs
 from wingflap.cosim import format as _fmt
+from wingflap.cosim import parse as _parse
 from wingflap.cosim import variants as _variants
 from wingflap.cosim.designs import Sweep
+from wingflap.cosim.recording import metric_settings, plot_settings, recorded, variable
 from wingflap.cosim.targets import (  # noqa: F401
     DICT_FILE,
     PLANT_MODEL,
@@ -67,18 +70,19 @@ _targets = targets
 
 # --------------------------------------------------------------- scenario model
 
+
 @dataclass
 class Instance:
     """One FMU instance: where it is, its parameters (name -> SI value), its interface."""
 
     name: str
-    fmu: str                  # as written in the file
+    fmu: str  # as written in the file
     path: Path
     model: ModelInfo
     parameters: dict = field(default_factory=dict)
     flavour: str = "native"
     step: float | None = None  # its communication step (s), a whole multiple of the
-                               # master's; None: the master's (multi-rate, docs/scenarios.md)
+    # master's; None: the master's (multi-rate, docs/scenarios.md)
 
     def ratio(self, base_step: float) -> int:
         """Its communication step in master steps (1 when it has none of its own)."""
@@ -93,7 +97,7 @@ class Connection:
     source: str
     target: str
     derivative: str | None = None
-    delay: int = 0            # whole communication steps of the sender (computational delay)
+    delay: int = 0  # whole communication steps of the sender (computational delay)
 
     @property
     def src(self):
@@ -111,7 +115,7 @@ class Connection:
 @dataclass
 class Case:
     label: str
-    parameters: dict = field(default_factory=dict)   # raw values, keys "var" or "inst.var"
+    parameters: dict = field(default_factory=dict)  # raw values, keys "var" or "inst.var"
     remove: tuple = ()
 
 
@@ -122,28 +126,28 @@ class Scenario:
     name: str
     file: Path
     description: str
-    fmus: dict                # instance -> Instance (parameters resolved, SI)
+    fmus: dict  # instance -> Instance (parameters resolved, SI)
     connections: list
     start: float
     stop: float
-    segments: list            # [(until, step)], communication step per segment
+    segments: list  # [(until, step)], communication step per segment
     algorithm: str
-    record: list              # "inst.var" names
+    record: list  # "inst.var" names
     plot: dict
     metrics: dict
-    plant: str | None         # instance the V_F values refer to
-    shared: dict              # raw [parameters]
+    plant: str | None  # instance the V_F values refer to
+    shared: dict  # raw [parameters]
     raw_fmu_parameters: dict  # instance -> raw parameters as written
     cases: list = field(default_factory=list)
     sweep: Sweep | None = None
-    overrides: dict = field(default_factory=dict)   # "var"/"inst.var" -> raw value (--set)
-    label: str = ""           # of a variant
+    overrides: dict = field(default_factory=dict)  # "var"/"inst.var" -> raw value (--set)
+    label: str = ""  # of a variant
     case_label: str = ""
-    sweep_value: float | None = None    # SI value of the (first) swept parameter (variants)
-    sweep_text: str | None = None       # as written (one parameter), "V = .., P_m = .." (several)
-    sweep_point: dict = field(default_factory=dict)   # swept name -> (SI value, as written)
-    results: dict = field(default_factory=dict)       # [results]: store, record_interval
-    V_F: float | None = None            # m/s, when the plant is known
+    sweep_value: float | None = None  # SI value of the (first) swept parameter (variants)
+    sweep_text: str | None = None  # as written (one parameter), "V = .., P_m = .." (several)
+    sweep_point: dict = field(default_factory=dict)  # swept name -> (SI value, as written)
+    results: dict = field(default_factory=dict)  # [results]: store, record_interval
+    V_F: float | None = None  # m/s, when the plant is known
     # the variants resolved (and so checked) at load; dataclasses.replace() drops it
     _variants: list | None = field(default=None, init=False, repr=False, compare=False)
 
@@ -180,25 +184,39 @@ class Scenario:
     def as_dict(self) -> dict:
         """JSON-able description (for the run summary)."""
         return {
-            "name": self.name, "file": str(self.file), "label": self.label,
-            "case": self.case_label, "description": self.description,
-            "start": self.start, "stop": self.stop,
-            "segments": [[u, h] for u, h in self.segments], "algorithm": self.algorithm,
+            "name": self.name,
+            "file": str(self.file),
+            "label": self.label,
+            "case": self.case_label,
+            "description": self.description,
+            "start": self.start,
+            "stop": self.stop,
+            "segments": [[u, h] for u, h in self.segments],
+            "algorithm": self.algorithm,
             "V_F_m_s": self.V_F,
             "overrides": dict(self.overrides),
-            "sweep": None if self.sweep is None and self.sweep_value is None else {
+            "sweep": None
+            if self.sweep is None and self.sweep_value is None
+            else {
                 "parameter": self.sweep.parameter if self.sweep else next(iter(self.sweep_point), None),
-                "value": self.sweep_value, "text": self.sweep_text,
-                "point": {k: {"value": si, "text": str(raw)} for k, (si, raw) in self.sweep_point.items()}},
-            "fmus": {k: {"fmu": str(i.path), "flavour": i.flavour, "step": i.step,
-                         "parameters": i.parameters} for k, i in self.fmus.items()},
-            "connections": [{"from": c.source, "to": c.target, "derivative": c.derivative,
-                             "delay": c.delay} for c in self.connections],
+                "value": self.sweep_value,
+                "text": self.sweep_text,
+                "point": {k: {"value": si, "text": str(raw)} for k, (si, raw) in self.sweep_point.items()},
+            },
+            "fmus": {
+                k: {"fmu": str(i.path), "flavour": i.flavour, "step": i.step, "parameters": i.parameters}
+                for k, i in self.fmus.items()
+            },
+            "connections": [
+                {"from": c.source, "to": c.target, "derivative": c.derivative, "delay": c.delay}
+                for c in self.connections
+            ],
             "record": list(self.record),
         }
 
 
 # ------------------------------------------------------------------- loading
+
 
 def resolve_fmu(file, key: str, spec: str, dist: Path | None, flavour: str = "native") -> Path:
     """A model name (its FMU in dist/, of the flavour) or a path (relative to the
@@ -217,11 +235,13 @@ def resolve_fmu(file, key: str, spec: str, dist: Path | None, flavour: str = "na
         p = _build.fmu_path(spec, flavour, dist)
     except _build.UnknownFMU:
         known = _build.models(flavour)
-        raise ScenarioError(file, key, f"unknown FMU {spec!r}{_closest(spec, known)} "
-                            f"({flavour} models: {', '.join(known)})") from None
+        raise ScenarioError(
+            file, key, f"unknown FMU {spec!r}{_closest(spec, known)} ({flavour} models: {', '.join(known)})"
+        ) from None
     if not p.is_file():
         where = f" --dist {dist}" if dist else ""
-        from wingflap.paths import REPO     # a checkout has build_fmu.py; an installed package, the command
+        from wingflap.paths import REPO  # a checkout has build_fmu.py; an installed package, the command
+
         build = "python build_fmu.py" if (REPO / "build_fmu.py").is_file() else "wingflap build"
         raise ScenarioError(file, key, f"{p} does not exist: build it with `{build}{where}`")
     return p
@@ -245,14 +265,14 @@ def read_file(path) -> dict:
         raise ScenarioError(path, "", f"bad TOML: {e}") from None
 
 
-def load(path, dist: Path | None = None, overrides: dict | None = None,
-         stop: float | None = None) -> Scenario:
+def load(path, dist: Path | None = None, overrides: dict | None = None, stop: float | None = None) -> Scenario:
     """Read and validate a scenario file (see :func:`from_dict`)."""
     return from_dict(read_file(path), file=Path(path), dist=dist, overrides=overrides, stop=stop)
 
 
-def from_dict(data, file=DICT_FILE, dist: Path | None = None, overrides: dict | None = None,
-              stop: float | None = None) -> Scenario:
+def from_dict(
+    data, file=DICT_FILE, dist: Path | None = None, overrides: dict | None = None, stop: float | None = None
+) -> Scenario:
     """Validate a scenario given as a dictionary (the file's tables as dicts and
     lists; or a ``scenario_format.ScenarioSpec``) and resolve it against the FMUs.
 
@@ -262,15 +282,15 @@ def from_dict(data, file=DICT_FILE, dist: Path | None = None, overrides: dict | 
     stop: override of the stop time (s).  Raises ScenarioError.
     """
     overrides = dict(overrides or {})
-    master_over = {k[len("master."):]: v for k, v in overrides.items() if k.startswith("master.")}
+    master_over = {k[len("master.") :]: v for k, v in overrides.items() if k.startswith("master.")}
     value_over = {k: v for k, v in overrides.items() if not k.startswith("master.")}
     if master_over and isinstance(data, dict):
         data = dict(data, master=dict(data.get("master", {}), **master_over))
         if "step" in master_over:
             data["master"].pop("steps", None)
     try:
-        spec = _fmt.parse(data)
-    except _fmt.FormatError as e:
+        spec = _parse.parse(data)
+    except _parse.FormatError as e:
         raise ScenarioError(file, e.key, e.message) from None
     name = spec.name or (Path(file).stem if str(file) != DICT_FILE else "scenario")
     m = spec.master
@@ -308,9 +328,9 @@ def from_dict(data, file=DICT_FILE, dist: Path | None = None, overrides: dict | 
 
     connections = _connections(file, spec.connection, fmus)
     record_raw = spec.record if spec.record is not None else (spec.output.record if spec.output else None)
-    record = _record(file, record_raw, fmus)
-    plot = _plot(file, spec.plot, record, fmus)
-    metrics = _metrics(file, spec.metrics, fmus, connections, plant)
+    record = recorded(file, record_raw, fmus)
+    plot = plot_settings(file, spec.plot, record, fmus)
+    metrics = metric_settings(file, spec.metrics, fmus, connections, plant)
     cases = _cases(file, spec.case, fmus)
     sweep = _designs.build(file, spec.sweep, fmus, len(cases))
     if sweep is not None:
@@ -318,123 +338,97 @@ def from_dict(data, file=DICT_FILE, dist: Path | None = None, overrides: dict | 
             swept = set(_targets(file, "sweep.parameter", fmus, swept_name))
             for k in value_over:
                 if swept & set(_targets(file, f"--set {k}", fmus, k)):
-                    raise ScenarioError(file, f"--set {k}", f"{k} is a swept parameter ([sweep] {swept_name!r}): "
-                                        "--set would make every sweep point the same run; "
-                                        "drop --set or edit the sweep's values")
+                    raise ScenarioError(
+                        file,
+                        f"--set {k}",
+                        f"{k} is a swept parameter ([sweep] {swept_name!r}): "
+                        "--set would make every sweep point the same run; "
+                        "drop --set or edit the sweep's values",
+                    )
 
-    sc = Scenario(name=name, file=Path(file) if str(file) != DICT_FILE else Path(DICT_FILE),
-                  description=spec.description, fmus=fmus, connections=connections, start=m.start,
-                  stop=stop_t, segments=segments, algorithm=m.algorithm, record=record, plot=plot,
-                  metrics=metrics, plant=plant, shared=dict(spec.parameters), raw_fmu_parameters=raw_params,
-                  cases=cases, sweep=sweep, overrides=value_over,
-                  results={"store": spec.results.store, "record_interval": spec.results.record_interval})
+    sc = Scenario(
+        name=name,
+        file=Path(file) if str(file) != DICT_FILE else Path(DICT_FILE),
+        description=spec.description,
+        fmus=fmus,
+        connections=connections,
+        start=m.start,
+        stop=stop_t,
+        segments=segments,
+        algorithm=m.algorithm,
+        record=record,
+        plot=plot,
+        metrics=metrics,
+        plant=plant,
+        shared=dict(spec.parameters),
+        raw_fmu_parameters=raw_params,
+        cases=cases,
+        sweep=sweep,
+        overrides=value_over,
+        results={"store": spec.results.store, "record_interval": spec.results.record_interval},
+    )
     # Resolve the base now (and every variant): every value error shows at load time.
     every = None if sc.is_concrete else sc.variants()
     base = _variants.variant(sc, Case(label=""), None) if sc.is_concrete else every[0]
     sc.V_F = base.V_F
-    sc.fmus = {k: replace(f, parameters=base.fmus[k].parameters if k in base.fmus else {})
-               for k, f in sc.fmus.items()}
-    sc._variants = every      # resolved from the same values: the run needs not resolve them again
+    sc.fmus = {k: replace(f, parameters=base.fmus[k].parameters if k in base.fmus else {}) for k, f in sc.fmus.items()}
+    sc._variants = every  # resolved from the same values: the run needs not resolve them again
     return sc
 
 
 # ------------------------------------------------------------ pieces of load
-
-def _var(file, key, fmus, qualified: str) -> tuple:
-    if not isinstance(qualified, str) or "." not in qualified:
-        raise ScenarioError(file, key, f"expected \"instance.variable\", got {qualified!r}")
-    inst, var = split_name(qualified)
-    if inst not in fmus:
-        raise ScenarioError(file, key, f"no instance {inst!r}{_closest(inst, fmus)}")
-    info = fmus[inst].model.variables.get(var)
-    if info is None:
-        raise ScenarioError(file, key, f"{inst} ({fmus[inst].model.model_name}) has no variable "
-                            f"{var!r}{_closest(var, fmus[inst].model.variables)}")
-    return inst, info
 
 
 def _connections(file, specs, fmus) -> list:
     out = []
     for i, c in enumerate(specs):
         key = f"connection[{i}]"
-        si, sv = _var(file, key + ".from", fmus, c.source)
-        di, dv = _var(file, key + ".to", fmus, c.to)
+        si, sv = variable(file, key + ".from", fmus, c.source)
+        di, dv = variable(file, key + ".to", fmus, c.to)
         if sv.causality != "output":
-            raise ScenarioError(file, key + ".from", f"{c.source} is an {sv.causality}, not an output: "
-                                "a connection goes from an output to an input")
+            raise ScenarioError(
+                file,
+                key + ".from",
+                f"{c.source} is an {sv.causality}, not an output: a connection goes from an output to an input",
+            )
         if dv.causality != "input":
-            raise ScenarioError(file, key + ".to", f"{c.to} is an {dv.causality}, not an input: "
-                                "a connection goes from an output to an input")
+            raise ScenarioError(
+                file,
+                key + ".to",
+                f"{c.to} is an {dv.causality}, not an input: a connection goes from an output to an input",
+            )
         if si == di:
             raise ScenarioError(file, key, f"connects {si} to itself")
         if sv.type != "Real" or dv.type != "Real":
-            raise ScenarioError(file, key, f"only Real connections are supported "
-                                f"({c.source} is {sv.type}, {c.to} is {dv.type})")
+            raise ScenarioError(
+                file, key, f"only Real connections are supported ({c.source} is {sv.type}, {c.to} is {dv.type})"
+            )
         if sv.unit and dv.unit and not _units.compatible(sv.unit, dv.unit):
-            raise ScenarioError(file, key, f"units differ: {c.source} is in {sv.unit}, "
-                                f"{c.to} in {dv.unit}")
+            raise ScenarioError(file, key, f"units differ: {c.source} is in {sv.unit}, {c.to} in {dv.unit}")
         der = c.derivative
         if der is not None:
-            ri, rv = _var(file, key + ".derivative", fmus, der)
+            ri, rv = variable(file, key + ".derivative", fmus, der)
             if ri != si:
                 raise ScenarioError(file, key + ".derivative", f"{der} must be an output of {si}, the source")
             if rv.causality != "output" or rv.type != "Real":
                 raise ScenarioError(file, key + ".derivative", f"{der} is not a Real output")
             recv = fmus[di].model
             if recv.is_fmi3 and dv.name not in recv.input_derivative_vrs:
-                raise ScenarioError(file, key + ".derivative", f"{di} ({recv.model_name}, FMI 3.0) has no "
-                                    f"input der({dv.name}) to take the derivative of {c.to}")
+                raise ScenarioError(
+                    file,
+                    key + ".derivative",
+                    f"{di} ({recv.model_name}, FMI 3.0) has no input der({dv.name}) to take the derivative of {c.to}",
+                )
             if not recv.is_fmi3 and not recv.can_interpolate_inputs:
-                raise ScenarioError(file, key + ".derivative", f"{di} ({recv.model_name}) "
-                                    "does not accept input derivatives (canInterpolateInputs=false)")
+                raise ScenarioError(
+                    file,
+                    key + ".derivative",
+                    f"{di} ({recv.model_name}) does not accept input derivatives (canInterpolateInputs=false)",
+                )
             if c.delay:
                 raise ScenarioError(file, key + ".delay", "a delayed connection cannot also pass a derivative")
         out.append(Connection(c.source, c.to, der, c.delay))
     return out
-
-
-def _record(file, rec, fmus) -> list:
-    if rec is None:   # default: every Real output of every instance
-        return [f"{i}.{n}" for i, f in fmus.items() for n, v in f.model.variables.items()
-                if v.causality == "output" and v.type == "Real"]
-    if not rec:
-        raise ScenarioError(file, "record", "expected a non-empty list of \"inst.var\" names")
-    for j, q in enumerate(rec):
-        inst, info = _var(file, f"record[{j}]", fmus, q)
-        if info.type != "Real":
-            raise ScenarioError(file, f"record[{j}]", f"{q} is {info.type}; only Real variables are recorded")
-    if len(set(rec)) != len(rec):
-        raise ScenarioError(file, "record", "a variable is listed twice")
-    return list(rec)
-
-
-def _plot(file, spec: _fmt.PlotSpec, record, fmus) -> dict:
-    variables = spec.variables if spec.variables is not None else record[:4]
-    for j, q in enumerate(variables):
-        if q not in record:
-            raise ScenarioError(file, f"plot.variables[{j}]", f"{q!r} is not recorded{_closest(q, record)}")
-    for q, u in spec.units.items():
-        if q not in record:
-            raise ScenarioError(file, f"plot.units.{q}", f"{q!r} is not recorded{_closest(q, record)}")
-        inst, var = split_name(q)
-        si = fmus[inst].model.variables[var].unit
-        try:
-            _units.UREG.Quantity(1.0, _units.pint_unit(si)).to(_units.UREG.Unit(u))
-        except Exception as e:
-            raise ScenarioError(file, f"plot.units.{q}", f"cannot show {si or '1'} in {u!r}: {e}") from None
-    return {"variables": list(variables), "units": dict(spec.units),
-            "title": spec.title, "labels": dict(spec.labels), "map": spec.map, "boundary": spec.boundary}
-
-
-def _metrics(file, spec: _fmt.MetricsSpec, fmus, connections, plant) -> dict:
-    control = spec.control
-    if control is None and plant is not None:
-        # default: the plant's control input, if something drives it
-        q = f"{plant}.u"
-        control = q if any(c.target == q for c in connections) else None
-    if control is not None:
-        _var(file, "metrics.control", fmus, control)
-    return {"decay_fraction": float(spec.decay_fraction), "control": control}
 
 
 def _cases(file, specs, fmus) -> list:
@@ -451,5 +445,3 @@ def _cases(file, specs, fmus) -> list:
             _targets(file, f"{key}.parameters.{k}", {n: f for n, f in fmus.items() if n not in c.remove}, k)
         out.append(Case(c.label, dict(c.parameters), tuple(c.remove)))
     return out
-
-

@@ -30,6 +30,7 @@ client continues with ``resume=True`` (``wingflap run --resume``): the runs
 stored, known by their run key (batches.run_key: the concrete scenario and the
 FMUs' contents), are not run again.
 """
+
 from __future__ import annotations
 
 import os
@@ -44,7 +45,7 @@ from wingflap.cosim.batches import BATCHES_PER_WORKER, batches, run_batch  # noq
 from wingflap.cosim.scenario import Scenario
 from wingflap.results.files import ResultsFolder
 
-_run_batch = run_batch      # the old private name
+_run_batch = run_batch  # the old private name
 
 
 class Terminated(BaseException):
@@ -65,17 +66,18 @@ class Interrupted(Exception):
 
 @dataclass
 class Summary:
-    results: list                 # RunResult in variant order (a store: the first few, no histories)
+    results: list  # RunResult in variant order (a store: the first few, no histories)
     files: dict = field(default_factory=dict)
     rows: list = field(default_factory=list)
-    n_runs: int = 0               # runs of the scenario (a resumed store: stored before too)
-    store: Path | None = None     # the folder of a Parquet store (wingflap.load_results)
+    n_runs: int = 0  # runs of the scenario (a resumed store: stored before too)
+    store: Path | None = None  # the folder of a Parquet store (wingflap.load_results)
 
     def __post_init__(self):
         self.n_runs = self.n_runs or len(self.results)
 
 
 # ------------------------------------------------------------------- workers
+
 
 @contextmanager
 def _children_ignore_sigint():
@@ -85,8 +87,9 @@ def _children_ignore_sigint():
     would print a KeyboardInterrupt traceback (an ignored disposition survives
     exec, and Python then installs no KeyboardInterrupt handler of its own)."""
     import threading
+
     if threading.current_thread() is not threading.main_thread():
-        yield                   # signal.signal works only there; the caller owns Ctrl-C
+        yield  # signal.signal works only there; the caller owns Ctrl-C
         return
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
@@ -123,7 +126,7 @@ def _local_runs(jobs, n, on_result):
                 on_result(i, res)
         pool.close()
     except BaseException:
-        pool.terminate()        # Ctrl-C, SIGTERM or a failed run: stop every worker now
+        pool.terminate()  # Ctrl-C, SIGTERM or a failed run: stop every worker now
         raise
     finally:
         pool.join()
@@ -131,11 +134,19 @@ def _local_runs(jobs, n, on_result):
 
 def _progress(total, desc):
     from tqdm import tqdm
+
     return tqdm(total=total, desc=desc, unit="run", disable=None if total > 1 else True)
 
 
-def run_variants(variants: list, workers: int | None = None, scheduler: str | None = None,
-                 desc: str = "runs", on_result=None, keep: bool = True, skip=()) -> list:
+def run_variants(
+    variants: list,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    desc: str = "runs",
+    on_result=None,
+    keep: bool = True,
+    skip=(),
+) -> list:
     """RunResults of concrete scenarios, in order (see the module docstring).
 
     on_result(index, result): called in this process as each run arrives (once per
@@ -157,10 +168,12 @@ def run_variants(variants: list, workers: int | None = None, scheduler: str | No
         bar.update()
         if on_result is not None:
             on_result(i, res)
+
     try:
         n = min(workers or os.cpu_count() or 1, len(jobs))
         if scheduler:
             from wingflap.cosim.cluster import run_on_cluster
+
             run_on_cluster(jobs, scheduler, arrived)
         elif n > 1:
             _local_runs(jobs, n, arrived)
@@ -173,8 +186,14 @@ def run_variants(variants: list, workers: int | None = None, scheduler: str | No
     return results
 
 
-def run_all(sc: Scenario, out_dir=None, workers: int | None = None, scheduler: str | None = None,
-            plot: bool = True, resume: bool = False) -> Summary:
+def run_all(
+    sc: Scenario,
+    out_dir=None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    plot: bool = True,
+    resume: bool = False,
+) -> Summary:
     """Every variant of ``sc``; files in out_dir (None: nothing written).
 
     The folder is replaced as a whole when every run is in (result_files.ResultsFolder);
@@ -185,21 +204,27 @@ def run_all(sc: Scenario, out_dir=None, workers: int | None = None, scheduler: s
         return _run_into_store(sc, Path(out_dir), workers, scheduler, plot, resume)
     if resume:
         from wingflap.cosim.scenario import ScenarioError
-        raise ScenarioError(sc.file, "--resume", f"{sc.n_runs()} run(s) written as a CSV per run: --resume "
-                            "continues a Parquet store only (set [results] store = \"parquet\")")
+
+        raise ScenarioError(
+            sc.file,
+            "--resume",
+            f"{sc.n_runs()} run(s) written as a CSV per run: --resume "
+            'continues a Parquet store only (set [results] store = "parquet")',
+        )
     variants = sc.variants()
     single = len(variants) == 1
-    stems = [_outputs.run_stem(v) if single else f"{i:02d}_{_outputs.run_stem(v)}"
-             for i, v in enumerate(variants)]
+    stems = [_outputs.run_stem(v) if single else f"{i:02d}_{_outputs.run_stem(v)}" for i, v in enumerate(variants)]
     if out_dir is None:
         results = run_variants(variants, workers, scheduler, desc=sc.name)
         return Summary(results, rows=_outputs.summary_rows(sc, results))
     done = []
     with ResultsFolder(out_dir) as folder:
+
         def write(i, res):
             try:
-                _outputs.write_run(res, variants[i], folder.path, plot=single and plot, stem=stems[i],
-                                   final=folder.target)
+                _outputs.write_run(
+                    res, variants[i], folder.path, plot=single and plot, stem=stems[i], final=folder.target
+                )
             except BaseException:
                 # Ctrl-C in the middle of a run's files: none of them is kept, so a
                 # kept folder holds whole runs only, as its INCOMPLETE.json lists them
@@ -207,34 +232,40 @@ def run_all(sc: Scenario, out_dir=None, workers: int | None = None, scheduler: s
                     f.unlink(missing_ok=True)
                 raise
             done.append(i)
+
         try:
             results = run_variants(variants, workers, scheduler, desc=sc.name, on_result=write)
         except (KeyboardInterrupt, Terminated) as e:
             sig = signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT
             kept = None
             if done:
-                kept = folder.keep_incomplete({"interrupted_by": signal.Signals(sig).name,
-                                               "runs_done": len(done), "runs_total": len(variants),
-                                               "done": [stems[i] for i in sorted(done)],
-                                               "missing": [stems[i] for i in range(len(variants))
-                                                           if i not in done]})
+                kept = folder.keep_incomplete(
+                    {
+                        "interrupted_by": signal.Signals(sig).name,
+                        "runs_done": len(done),
+                        "runs_total": len(variants),
+                        "done": [stems[i] for i in sorted(done)],
+                        "missing": [stems[i] for i in range(len(variants)) if i not in done],
+                    }
+                )
             raise Interrupted(len(done), len(variants), kept, sig) from None
         summary = Summary(results)
         summary.rows = _outputs.summary_rows(sc, results)
-        summary.files = _outputs.write_summary(sc, results, folder.path, plot=plot and not single,
-                                               final=folder.target, rows=summary.rows)
+        summary.files = _outputs.write_summary(
+            sc, results, folder.path, plot=plot and not single, final=folder.target, rows=summary.rows
+        )
         folder.commit()
     return summary
 
 
-
-
 # ------------------------------------------------------------ the Parquet store
+
 
 def uses_store(sc: Scenario) -> bool:
     """Whether the runs of sc go into the Parquet store ([results] store; auto: above
     format.STORE_AUTO_RUNS runs, so a small scenario keeps its CSV per run)."""
     from wingflap.cosim.format import STORE_AUTO_RUNS
+
     store = sc.results.get("store", "auto")
     return store == "parquet" or (store == "auto" and sc.n_runs() > STORE_AUTO_RUNS)
 
@@ -249,7 +280,7 @@ def _resumable(out: Path):
         try:
             pid = int(p.name.rsplit("-", 1)[1])
             os.kill(pid, 0)
-            continue                  # a live client owns it
+            continue  # a live client owns it
         except (ValueError, ProcessLookupError):
             pass
         except PermissionError:
@@ -263,6 +294,7 @@ def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, res
     import hashlib
     import json
     import shutil
+
     from wingflap.cosim.batches import fmu_hash, run_key
     from wingflap.cosim.scenario import ScenarioError
     from wingflap.results import store as _store
@@ -270,9 +302,14 @@ def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, res
     variants = sc.variants()
     hashes = {p: fmu_hash(p) for p in sorted({str(i.path) for v in variants for i in v.fmus.values()})}
     keys = [run_key(v, hashes) for v in variants]
-    manifest = {"scenario": sc.name, "file": str(sc.file), "runs": len(variants),
-                "sweep_key": hashlib.sha256("\n".join(keys).encode()).hexdigest(),
-                "fmus": {Path(p).name: h for p, h in hashes.items()}, "keys": keys}
+    manifest = {
+        "scenario": sc.name,
+        "file": str(sc.file),
+        "runs": len(variants),
+        "sweep_key": hashlib.sha256("\n".join(keys).encode()).hexdigest(),
+        "fmus": {Path(p).name: h for p, h in hashes.items()},
+        "keys": keys,
+    }
     names, units = [], {}
     for v in variants:
         for q, u in _outputs.units_of(v).items():
@@ -285,6 +322,7 @@ def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, res
     with ResultsFolder(out) as folder:
         _store_files = folder.path
         from wingflap.results.files import write_json
+
         write_json(_store_files / "manifest.json", manifest)
         writer = _store.StoreWriter(folder.path, names, units, swept)
         skip = set()
@@ -292,10 +330,15 @@ def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, res
             old = json.loads((source / "manifest.json").read_text())
             stored = _store.stored_runs(source)
             if old.get("sweep_key") != manifest["sweep_key"] or any(
-                    i >= len(keys) or keys[i] != k for k, i in stored.items()):
-                raise ScenarioError(sc.file, "--resume", f"{source} holds runs of a different scenario or "
-                                    "FMUs (the scenario, a value it resolves to or an FMU file changed since): "
-                                    "run without --resume to start the sweep again")
+                i >= len(keys) or keys[i] != k for k, i in stored.items()
+            ):
+                raise ScenarioError(
+                    sc.file,
+                    "--resume",
+                    f"{source} holds runs of a different scenario or "
+                    "FMUs (the scenario, a value it resolves to or an FMU file changed since): "
+                    "run without --resume to start the sweep again",
+                )
             _store.adopt(source, folder.path)
             writer.part = len(list((folder.path / _store._PARTS).glob("part-*.parquet")))
             skip = set(stored.values())
@@ -303,11 +346,16 @@ def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, res
         def arrived(i, res):
             v = variants[i]
             row, meta = _outputs.store_row(sc, res)
-            point = {lab: si for (name, lab, _u) in _outputs.swept(sc)
-                     for nm, (si, _raw) in v.sweep_point.items() if nm == name}
+            point = {
+                lab: si
+                for (name, lab, _u) in _outputs.swept(sc)
+                for nm, (si, _raw) in v.sweep_point.items()
+                if nm == name
+            }
             writer.add(i, keys[i], res, v.case_label, point, row, meta)
-            if len(first) < _outputs.TERMINAL_RUNS:     # metrics only: the histories are stored
+            if len(first) < _outputs.TERMINAL_RUNS:  # metrics only: the histories are stored
                 first[i] = replace(res, time=res.time[:0], data=res.data[:0])
+
         try:
             run_variants(variants, workers, scheduler, desc=sc.name, on_result=arrived, keep=False, skip=skip)
         except BaseException as e:
@@ -317,9 +365,16 @@ def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, res
             kept = None
             sig = signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT
             if done:
-                kept = folder.keep_incomplete({"interrupted_by": signal.Signals(sig).name if isinstance(
-                    e, (KeyboardInterrupt, Terminated)) else f"{type(e).__name__}: {e}",
-                    "runs_done": done, "runs_total": len(variants), "resume": "wingflap run ... --resume"})
+                kept = folder.keep_incomplete(
+                    {
+                        "interrupted_by": signal.Signals(sig).name
+                        if isinstance(e, (KeyboardInterrupt, Terminated))
+                        else f"{type(e).__name__}: {e}",
+                        "runs_done": done,
+                        "runs_total": len(variants),
+                        "resume": "wingflap run ... --resume",
+                    }
+                )
             if isinstance(e, (KeyboardInterrupt, Terminated)):
                 raise Interrupted(done, len(variants), kept, sig, resumable=True) from None
             raise

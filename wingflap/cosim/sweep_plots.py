@@ -9,6 +9,7 @@ two                   <name>_map.png    [plot] map (default: the tail ratio of t
 three or more         <name>_pairs.png  every two swept values, points coloured by that metric
 A speed swept relative to V_F is shown as V / V_F.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -20,7 +21,13 @@ from wingflap.cosim.designs import Sweep
 from wingflap.results import files as _files
 from wingflap.results import plots as _plots
 
-TAIL_BOUNDARY = 0.999     # tail ratio at or above: the peak lies in the last quarter (not decaying)
+TAIL_BOUNDARY = 0.999  # tail ratio at or above: the peak lies in the last quarter (not decaying)
+
+
+def _shown(label: str, unit: str) -> str:
+    """An axis text: the label and its unit in brackets; a dimensionless one shows none."""
+    u = _units.unit_label(unit)
+    return label if u in ("", "1") else f"{label} [{u}]"
 
 
 def _axis(sc, k, name, label, unit, columns):
@@ -28,8 +35,8 @@ def _axis(sc, k, name, label, unit, columns):
     xs = np.asarray(columns[f"{label} [{_units.unit_label(unit)}]"], float)
     sweep: Sweep = sc.sweep
     if sc.V_F and all(isinstance(p[k], str) and "V_F" in p[k] for p in sweep.points):
-        return xs / sc.V_F, f"{label} / V_F [1] (V_F = {sc.V_F:.2f} m/s)"
-    return xs, f"{label} [{_units.unit_label(unit)}]"
+        return xs / sc.V_F, f"{label} / V_F (V_F = {sc.V_F:.2f} m/s)"
+    return xs, _shown(label, unit)
 
 
 def _map_column(sc, columns):
@@ -44,8 +51,10 @@ def _map_column(sc, columns):
             if b is None and want.startswith("tail ratio of "):
                 b = TAIL_BOUNDARY
             return h, b
-    raise KeyError(f"[plot] map = {want!r} is not a summary column; columns: "
-                   + ", ".join(_files.split_column(h)[0] for h in columns))
+    raise KeyError(
+        f"[plot] map = {want!r} is not a summary column; columns: "
+        + ", ".join(_files.split_column(h)[0] for h in columns)
+    )
 
 
 def figures(sc, params: list, columns: dict, folder: Path, final: Path) -> dict:
@@ -56,14 +65,22 @@ def figures(sc, params: list, columns: dict, folder: Path, final: Path) -> dict:
         return {"sweep_png": str(final / _one(sc, params[0], columns, folder).name)}
     z_key, boundary = _map_column(sc, columns)
     z = np.asarray([np.nan if v is None or v == "" else float(v) for v in columns[z_key]])
-    z_label = z_key
+    z_name, z_unit = _files.split_column(z_key)
+    z_label = _shown(z_name, z_unit or "1")
     if len(params) == 2:
         (x, x_label), (y, y_label) = (_axis(sc, k, *p, columns) for k, p in enumerate(params))
         panels = [(c, x[cases == c], y[cases == c], z[cases == c]) for c in dict.fromkeys(cases)]
         path = folder / f"{sc.name}_map.png"
-        _plots.plot_map(path, panels, x_label, y_label, z_label, boundary,
-                        f"{_files.split_column(z_key)[0]} = {boundary:g}" if boundary is not None else "",
-                        title=sc.title())
+        _plots.plot_map(
+            path,
+            panels,
+            x_label,
+            y_label,
+            z_label,
+            boundary,
+            f"{_files.split_column(z_key)[0]} = {boundary:g}" if boundary is not None else "",
+            title=sc.title(),
+        )
         return {"map_png": str(final / path.name)}
     cols = {}
     for k, p in enumerate(params):
@@ -84,10 +101,12 @@ def _one(sc, param, columns, folder: Path) -> Path:
     first = sc.plot["variables"][0]
     wanted.append(_files.metric_column("tail_ratio", labels.get(first, first)))
     cols = [h for w in wanted for h in columns if _files.split_column(h)[0] == w]
-    cols += [h for h in columns if h.startswith("peak |") and _files.split_column(h)[0] not in wanted
-             and h not in cols][:1]
+    cols += [
+        h for h in columns if h.startswith("peak |") and _files.split_column(h)[0] not in wanted and h not in cols
+    ][:1]
     rows = [dict(zip(columns, vals)) for vals in zip(*columns.values())]
     scale = (x[0] / float(rows[0][x_key])) if rows and float(rows[0][x_key]) else 1.0
     path = folder / f"{sc.name}_sweep.png"
-    return _plots.plot_sweep(path, rows, x_key, cols, title=sc.title(), x_label=x_label, x_scale=scale,
-                             y_labels={h: h for h in cols})
+    return _plots.plot_sweep(
+        path, rows, x_key, cols, title=sc.title(), x_label=x_label, x_scale=scale, y_labels={h: h for h in cols}
+    )

@@ -5,13 +5,14 @@ The lowest piece of the scenario code (wingflap.cosim.scenario, .designs and
 name (``"V"``, ``"plant.zeta_beta"``) into the (instance, variable) pairs it
 sets, with the closest known name when there is none.
 """
+
 from __future__ import annotations
 
 from wingflap.cosim import format as _fmt
 
 PLANT_MODEL = "WingFlap"
 SETTABLE = ("parameter", "input")
-DICT_FILE = "<dict>"          # the "file" of a scenario built in Python
+DICT_FILE = "<dict>"  # the "file" of a scenario built in Python
 
 
 class ScenarioError(ValueError):
@@ -37,11 +38,17 @@ def settable(file, key, inst, var: str):
     """The VariableInfo of a parameter or input of an Instance (ScenarioError if not one)."""
     v = inst.model.variables.get(var)
     if v is None:
-        raise ScenarioError(file, key, f"{inst.name} ({inst.model.model_name}) has no variable "
-                            f"{var!r}{closest(var, inst.model.names(SETTABLE))}")
+        raise ScenarioError(
+            file,
+            key,
+            f"{inst.name} ({inst.model.model_name}) has no variable {var!r}{closest(var, inst.model.names(SETTABLE))}",
+        )
     if v.causality not in SETTABLE:
-        raise ScenarioError(file, key, f"{inst.name}.{var} is an {v.causality}, it cannot be set "
-                            "(only parameters and input start values)")
+        raise ScenarioError(
+            file,
+            key,
+            f"{inst.name}.{var} is an {v.causality}, it cannot be set (only parameters and input start values)",
+        )
     if v.variability == "constant":
         raise ScenarioError(file, key, f"{inst.name}.{var} is a constant")
     return v
@@ -63,8 +70,11 @@ def targets(file, key, fmus: dict, name: str) -> list:
             raise ScenarioError(file, key, f"no instance {inst!r}{closest(inst, fmus)}")
         settable(file, key, fmus[inst], var)
         return [(inst, var)]
-    hits = [(i, name) for i, f in fmus.items()
-            if name in f.model.variables and f.model.variables[name].causality in SETTABLE]
+    hits = [
+        (i, name)
+        for i, f in fmus.items()
+        if name in f.model.variables and f.model.variables[name].causality in SETTABLE
+    ]
     if not hits:
         every = {n for f in fmus.values() for n in f.model.names(SETTABLE)}
         raise ScenarioError(file, key, f"no FMU instance has a parameter {name!r}{closest(name, every)}")

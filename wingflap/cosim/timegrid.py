@@ -1,6 +1,7 @@
 """The time grid of a scenario: [master] step / steps and stop as segments
 [(until, step)], their communication points, and an FMU's own step (multi-rate).
 """
+
 from __future__ import annotations
 
 import math
@@ -68,11 +69,10 @@ def _segments(file, m: _fmt.MasterSpec, stop_override):
         end = min(until, stop)
         n = (end - t0) / h
         if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
-            if end < until:   # cut by --stop: round the cut down onto the grid
+            if end < until:  # cut by --stop: round the cut down onto the grid
                 end = t0 + max(1, math.floor(n + 1e-9)) * h
             else:
-                raise ScenarioError(file, k, f"step {h} s does not divide the segment "
-                                    f"[{t0}, {end}] s ({n:.6g} steps)")
+                raise ScenarioError(file, k, f"step {h} s does not divide the segment [{t0}, {end}] s ({n:.6g} steps)")
         out.append((end, h))
         t0 = end
         if t0 >= stop:
@@ -93,11 +93,15 @@ def _fmu_step(file, key, h, start: float, segments) -> float | None:
     for until, base in segments:
         r = h / base
         if abs(r - round(r)) > 1e-9 * max(1.0, r) or round(r) < 1:
-            raise ScenarioError(file, key, f"step {h!r} s is not a whole multiple of the master's step "
-                                f"{base!r} s ({r:.6g} master steps)")
+            raise ScenarioError(
+                file,
+                key,
+                f"step {h!r} s is not a whole multiple of the master's step {base!r} s ({r:.6g} master steps)",
+            )
         n = (until - t0) / h
         if abs(n - round(n)) > 1e-9 * max(1.0, n):
-            raise ScenarioError(file, key, f"step {h!r} s does not divide the master's segment "
-                                f"[{t0!r}, {until!r}] s ({n:.6g} steps)")
+            raise ScenarioError(
+                file, key, f"step {h!r} s does not divide the master's segment [{t0!r}, {until!r}] s ({n:.6g} steps)"
+            )
         t0 = until
     return h

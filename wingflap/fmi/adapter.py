@@ -33,6 +33,7 @@ API
     STATUS                               fmi2Status names by value (fmi3Status: the same values)
     libcosim_real_samples() / libcosim_last_error()
 """
+
 from __future__ import annotations
 
 import atexit
@@ -45,13 +46,13 @@ from pathlib import Path
 from wingflap.extras import require
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
-LOG_LINES = 50          # an FMU's log lines kept (the messages of a RunError quote the last ones)
+LOG_LINES = 50  # an FMU's log lines kept (the messages of a RunError quote the last ones)
 
 _UNZIPPED: dict = {}
-_CALLBACKS: dict = {}   # key -> the ctypes callback structure of a live instance (freed at close)
-_MEMORY: list = []      # [allocateMemory, freeMemory] ctypes functions, made once per process
-_KEYS = itertools.count(1)   # never 0: a NULL environment arrives as None
-                        # (an FMU may keep the pointers until its library is unloaded)
+_CALLBACKS: dict = {}  # key -> the ctypes callback structure of a live instance (freed at close)
+_MEMORY: list = []  # [allocateMemory, freeMemory] ctypes functions, made once per process
+_KEYS = itertools.count(1)  # never 0: a NULL environment arrives as None
+# (an FMU may keep the pointers until its library is unloaded)
 
 
 def status_name(status) -> str:
@@ -82,9 +83,9 @@ def _cleanup_unzipped():
 # registered last.  Instead one router is registered; each instance's callbacks
 # carry its own componentEnvironment (an integer key), which the FMU passes back
 # with every message, and the router appends the message to that instance's log.
-_LOGS: dict = {}         # componentEnvironment -> log list
-_BY_NAME: dict = {}      # instance name -> log list (FMUs that do not pass the environment back)
-_ROUTER: list = []       # [the ctypes logger]
+_LOGS: dict = {}  # componentEnvironment -> log list
+_BY_NAME: dict = {}  # instance name -> log list (FMUs that do not pass the environment back)
+_ROUTER: list = []  # [the ctypes logger]
 
 
 def _route(env, instance_name, status, category, message):
@@ -98,7 +99,7 @@ def _route(env, instance_name, status, category, message):
         msg = message.decode(errors="replace") if message else ""
         log.append(f"[{status_name(status)}] {msg}")
         del log[:-LOG_LINES]
-    except Exception:   # a logger must never raise into the FMU
+    except Exception:  # a logger must never raise into the FMU
         pass
 
 
@@ -122,10 +123,11 @@ def _callbacks(log: list, name: str):
     cb.logger = _ROUTER[0]
     cb.allocateMemory, cb.freeMemory = _MEMORY
     cb.componentEnvironment = key
-    try:   # the native proxy formats printf-style messages (ctypes cannot pass varargs)
+    try:  # the native proxy formats printf-style messages (ctypes cannot pass varargs)
         from fmpy.logging import addLoggerProxy
-        addLoggerProxy(ctypes.byref(cb))   # (re)makes the router the proxy's one logger
-    except Exception:   # without it a message keeps its %-placeholders
+
+        addLoggerProxy(ctypes.byref(cb))  # (re)makes the router the proxy's one logger
+    except Exception:  # without it a message keeps its %-placeholders
         pass
     _CALLBACKS[key] = cb
     return cb, key
@@ -136,7 +138,7 @@ def _callbacks(log: list, name: str):
 # every fmi2 function), and a dlopen/dlclose per run grew a worker's memory by a
 # few kB per run.  Keyed by file, modification time and GUID: a rebuilt FMU is a
 # new library.  Several idle objects of one file hold one dlopen (reference-counted).
-_LIBRARIES: dict = {}     # key -> [idle fmpy FMU2Slave objects, their library loaded]
+_LIBRARIES: dict = {}  # key -> [idle fmpy FMU2Slave objects, their library loaded]
 
 
 def _acquire(path, guid: str, model_identifier: str, instance_name: str, fmi_version: str = "2.0"):
@@ -154,8 +156,9 @@ def _acquire(path, guid: str, model_identifier: str, instance_name: str, fmi_ver
         fmu = idle.pop()
         fmu.instanceName = instance_name
     else:
-        fmu = slave(guid=guid, unzipDirectory=extract(path), modelIdentifier=model_identifier,
-                    instanceName=instance_name)
+        fmu = slave(
+            guid=guid, unzipDirectory=extract(path), modelIdentifier=model_identifier, instanceName=instance_name
+        )
     return key, fmu
 
 
@@ -185,7 +188,7 @@ class _Slave:
         finally:
             if self._loaded:
                 self._loaded = False
-                _LIBRARIES[self._pool_key].append(self._fmu)     # loaded, for the next instance
+                _LIBRARIES[self._pool_key].append(self._fmu)  # loaded, for the next instance
                 self._forget_logger()
 
     def _forget_logger(self) -> None:
@@ -229,8 +232,9 @@ class Fmu2Slave(_Slave):
         self._instantiated = True
 
     def setup_experiment(self, start: float, stop: float | None) -> int:
-        return self._f["fmi2SetupExperiment"](self.component, 0, 0.0, start,
-                                             0 if stop is None else 1, 0.0 if stop is None else stop)
+        return self._f["fmi2SetupExperiment"](
+            self.component, 0, 0.0, start, 0 if stop is None else 1, 0.0 if stop is None else stop
+        )
 
     def enter_initialization_mode(self) -> int:
         return self._f["fmi2EnterInitializationMode"](self.component)
@@ -251,7 +255,7 @@ class Fmu2Slave(_Slave):
 
     def _forget_logger(self) -> None:
         _LOGS.pop(self._log_key, None)
-        _CALLBACKS.pop(self._log_key, None)   # the FMU kept copies, not the struct
+        _CALLBACKS.pop(self._log_key, None)  # the FMU kept copies, not the struct
         if _BY_NAME.get(self.name) is self.log:
             del _BY_NAME[self.name]
 
@@ -268,6 +272,7 @@ class Fmu2Slave(_Slave):
 
 # ------------------------------------------------------------------ libcosim
 
+
 def libcosim_real_samples():
     """ctypes binding of cosim_observer_slave_get_real_samples with the real count.
 
@@ -281,9 +286,16 @@ def libcosim_real_samples():
     from libcosimpy.CosimObserver import CosimObserver
 
     f = libcosimc().cosim_observer_slave_get_real_samples
-    f.argtypes = [ctypes.POINTER(CosimObserver), ctypes.c_int, ctypes.c_uint32, ctypes.c_int64,
-                  ctypes.c_size_t, ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int64),
-                  ctypes.POINTER(ctypes.c_int64)]
+    f.argtypes = [
+        ctypes.POINTER(CosimObserver),
+        ctypes.c_int,
+        ctypes.c_uint32,
+        ctypes.c_int64,
+        ctypes.c_size_t,
+        ctypes.POINTER(ctypes.c_double),
+        ctypes.POINTER(ctypes.c_int64),
+        ctypes.POINTER(ctypes.c_int64),
+    ]
     f.restype = ctypes.c_int64
     return f
 

@@ -5,6 +5,7 @@ methods; :func:`fmi3_trampolines` compiles the C trampolines that give the compi
 step loop FMI 2.0 signatures over an FMI 3.0 instance. Like the adapter, the one
 place that reaches into fmpy's FMI 3.0 internals (docs/layer/fmi3.md).
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -76,15 +77,25 @@ fmi2Status wf3_do_step(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_s
 }
 """
 FMI3_TRAMPOLINES_CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror"]
-_TRAMPOLINE_NAMES = {"fmi2GetReal": "wf3_get_real", "fmi2SetReal": "wf3_set_real",
-                     "fmi2SetRealInputDerivatives": "wf3_set_der", "fmi2DoStep": "wf3_do_step"}
+_TRAMPOLINE_NAMES = {
+    "fmi2GetReal": "wf3_get_real",
+    "fmi2SetReal": "wf3_set_real",
+    "fmi2SetRealInputDerivatives": "wf3_set_der",
+    "fmi2DoStep": "wf3_do_step",
+}
 _WHY = {1: "terminateSimulation", 2: "earlyReturn", 3: "eventHandlingNeeded"}
 _TRAMPOLINES: dict = {}
 
 
-class _Wf3(ctypes.Structure):      # wf3_t
-    _fields_ = [("instance", ctypes.c_void_p), ("get", ctypes.c_void_p), ("set", ctypes.c_void_p),
-                ("step", ctypes.c_void_p), ("why", ctypes.c_int64), ("last_successful_time", ctypes.c_double)]
+class _Wf3(ctypes.Structure):  # wf3_t
+    _fields_ = [
+        ("instance", ctypes.c_void_p),
+        ("get", ctypes.c_void_p),
+        ("set", ctypes.c_void_p),
+        ("step", ctypes.c_void_p),
+        ("why", ctypes.c_int64),
+        ("last_successful_time", ctypes.c_double),
+    ]
 
 
 def fmi3_trampolines():
@@ -110,15 +121,19 @@ def fmi3_trampolines():
             raise FileNotFoundError(f"no C compiler {cc!r} on PATH")
         headers = host.fmi_headers()
         key = hashlib.sha256()
-        for part in (FMI3_TRAMPOLINES_SOURCE.encode(), (headers / "fmi2FunctionTypes.h").read_bytes(),
-                     (headers / "fmi3FunctionTypes.h").read_bytes(), compiler.encode(),
-                     " ".join(FMI3_TRAMPOLINES_CFLAGS).encode()):
+        for part in (
+            FMI3_TRAMPOLINES_SOURCE.encode(),
+            (headers / "fmi2FunctionTypes.h").read_bytes(),
+            (headers / "fmi3FunctionTypes.h").read_bytes(),
+            compiler.encode(),
+            " ".join(FMI3_TRAMPOLINES_CFLAGS).encode(),
+        ):
             key.update(part)
             key.update(b"\0")
         folder = host.cache_dir()
         folder.mkdir(parents=True, exist_ok=True)
         out = folder / f"fmi3_trampolines-{key.hexdigest()[:16]}.so"
-        if not out.is_file():   # each first use compiles into its own file, then renames it into place
+        if not out.is_file():  # each first use compiles into its own file, then renames it into place
             src_fd, src = tempfile.mkstemp(prefix=".fmi3_trampolines-", suffix=".c", dir=folder)
             fd, tmp = tempfile.mkstemp(prefix=".fmi3_trampolines-", suffix=".so", dir=folder)
             os.close(fd)
@@ -137,14 +152,15 @@ def fmi3_trampolines():
         lib = ctypes.CDLL(str(out))
         lib.wf3_layout.restype = ctypes.c_int64
         if lib.wf3_layout() != ctypes.sizeof(_Wf3):
-            raise RuntimeError(f"the FMI 3.0 trampolines' wf3_t has {lib.wf3_layout()} bytes, "
-                               f"fmi_adapter's mirror {ctypes.sizeof(_Wf3)}")
+            raise RuntimeError(
+                f"the FMI 3.0 trampolines' wf3_t has {lib.wf3_layout()} bytes, "
+                f"fmi_adapter's mirror {ctypes.sizeof(_Wf3)}"
+            )
     except (OSError, RuntimeError) as e:
         _TRAMPOLINES["error"] = e
         raise
     _TRAMPOLINES["lib"] = lib
     return lib
-
 
 
 class Fmu3Slave(_Slave):
@@ -177,7 +193,7 @@ class Fmu3Slave(_Slave):
             try:
                 log.append(f"[{status_name(status)}] {message.decode(errors='replace') if message else ''}")
                 del log[:-LOG_LINES]
-            except Exception:   # a logger must never raise into the FMU
+            except Exception:  # a logger must never raise into the FMU
                 pass
 
         self._log_function = _log
@@ -191,10 +207,17 @@ class Fmu3Slave(_Slave):
         def do_step(c, t, h, no_set):
             st = step(c, t, h, bool(no_set), *outs)
             if st <= 1 and (terminate.value or early.value or event.value):
-                why = ("terminateSimulation" if terminate.value else "earlyReturn" if early.value
-                       else "eventHandlingNeeded")
-                log.append(f"[Discard] fmi3DoStep({t!r}, {h!r}) set {why} (lastSuccessfulTime = "
-                           f"{last.value!r}): the master cannot continue")
+                why = (
+                    "terminateSimulation"
+                    if terminate.value
+                    else "earlyReturn"
+                    if early.value
+                    else "eventHandlingNeeded"
+                )
+                log.append(
+                    f"[Discard] fmi3DoStep({t!r}, {h!r}) set {why} (lastSuccessfulTime = "
+                    f"{last.value!r}): the master cannot continue"
+                )
                 return 2
             return st
 
@@ -213,8 +236,13 @@ class Fmu3Slave(_Slave):
         """fmi3InstantiateCoSimulation (not visible, no event mode, no early return);
         RuntimeError when it returns NULL."""
         try:
-            self._fmu.instantiate(visible=False, loggingOn=logging_on, eventModeUsed=False,
-                                  earlyReturnAllowed=False, logMessage=self._log_function)
+            self._fmu.instantiate(
+                visible=False,
+                loggingOn=logging_on,
+                eventModeUsed=False,
+                earlyReturnAllowed=False,
+                logMessage=self._log_function,
+            )
         except Exception as e:
             raise RuntimeError(f"fmi3InstantiateCoSimulation failed: {e}") from None
         self.component = self._fmu.component
@@ -227,8 +255,9 @@ class Fmu3Slave(_Slave):
 
     def enter_initialization_mode(self) -> int:
         stop = self._stop
-        return self._f["fmi3EnterInitializationMode"](self.component, False, 0.0, self._start,
-                                                     stop is not None, 0.0 if stop is None else float(stop))
+        return self._f["fmi3EnterInitializationMode"](
+            self.component, False, 0.0, self._start, stop is not None, 0.0 if stop is None else float(stop)
+        )
 
     def exit_initialization_mode(self) -> int:
         return self._f["fmi3ExitInitializationMode"](self.component)
@@ -263,8 +292,10 @@ class Fmu3Slave(_Slave):
         if self._wf3 is None or self._wf3.instance != self._instance_address():
             w = _Wf3()
             w.instance = self._instance_address()
-            w.get, w.set, w.step = (ctypes.cast(self._f[n], ctypes.c_void_p).value
-                                    for n in ("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep"))
+            w.get, w.set, w.step = (
+                ctypes.cast(self._f[n], ctypes.c_void_p).value
+                for n in ("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep")
+            )
             self._wf3 = w
         return ctypes.addressof(self._wf3)
 
@@ -274,8 +305,10 @@ class Fmu3Slave(_Slave):
         w = self._wf3
         if w is None or not w.why:
             return None
-        note = (f"[Discard] fmi3DoStep set {_WHY.get(w.why, w.why)} (lastSuccessfulTime = "
-                f"{w.last_successful_time!r}): the master cannot continue")
+        note = (
+            f"[Discard] fmi3DoStep set {_WHY.get(w.why, w.why)} (lastSuccessfulTime = "
+            f"{w.last_successful_time!r}): the master cannot continue"
+        )
         w.why = 0
         self.log.append(note)
         return note

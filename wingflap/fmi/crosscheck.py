@@ -22,6 +22,7 @@ start + A (sin(2 pi f_i t) + sin(2 pi 1.7 f_i t) / 2), f_i = 0.5 + 0.3 i Hz,
 A = 0.01 max(1, |start|) in the input's SI unit: small, smooth, not periodic
 over the run, and different for each input, so that swapped inputs show.
 """
+
 from __future__ import annotations
 
 import math
@@ -33,14 +34,15 @@ import numpy as np
 from wingflap.fmi.platforms import NATIVE
 
 TOOL = "wingflap"
-PLATFORM = NATIVE.fmi2     # the cross-check repository's folder of the binaries run here
-MAX_ROWS = 500          # cross-check rules: keep result files small (< 1000 rows, < 1 MB)
-REL_TOL = 1e-6          # a fresh run of the same FMU must reproduce the reference to this
+PLATFORM = NATIVE.fmi2  # the cross-check repository's folder of the binaries run here
+MAX_ROWS = 500  # cross-check rules: keep result files small (< 1000 rows, < 1 MB)
+REL_TOL = 1e-6  # a fresh run of the same FMU must reproduce the reference to this
 
 
 def tool_version() -> str:
     try:
         from importlib.metadata import version
+
         return version("wingflap")
     except Exception:
         return "0.0.0"
@@ -63,6 +65,7 @@ def find_folder(out_dir: Path, model: str) -> Path:
 
 
 # ---------------------------------------------------------------- experiment
+
 
 def experiment(md) -> dict:
     """StartTime, StopTime, StepSize from the default experiment; RelTol ours."""
@@ -89,8 +92,11 @@ def real_inputs(md) -> list:
 
 
 def outputs(md) -> list:
-    return [v for v in md.modelVariables if v.causality == "output"
-            and v.type in ("Real", "Integer", "Boolean", "Enumeration")]
+    return [
+        v
+        for v in md.modelVariables
+        if v.causality == "output" and v.type in ("Real", "Integer", "Boolean", "Enumeration")
+    ]
 
 
 def input_signals(md, opt: dict) -> np.ndarray:
@@ -110,6 +116,7 @@ def input_signals(md, opt: dict) -> np.ndarray:
 
 # ---------------------------------------------------------------- simulation
 
+
 def simulate(fmu: Path, opt: dict, inputs: np.ndarray | None, md=None) -> np.ndarray:
     """Run the FMU (see module doc); rows of [time, outputs...]."""
     from fmpy import extract, read_model_description
@@ -119,8 +126,12 @@ def simulate(fmu: Path, opt: dict, inputs: np.ndarray | None, md=None) -> np.nda
     ins = real_inputs(md)
     outs = outputs(md)
     unzipdir = extract(str(fmu))
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="crosscheck")
+    slave = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=unzipdir,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="crosscheck",
+    )
     try:
         slave.instantiate()
         slave.setupExperiment(startTime=opt["StartTime"], stopTime=opt["StopTime"])
@@ -164,6 +175,7 @@ def _get(slave, outs) -> list:
 
 # ------------------------------------------------------------------- files
 
+
 def write_csv(path: Path, names: list, table: np.ndarray) -> None:
     """CSV by the cross-check rules: header of quoted names, time first."""
     header = ",".join(f'"{n}"' for n in names)
@@ -193,6 +205,7 @@ def write_opt(path: Path, opt: dict) -> None:
 
 def read_opt(path: Path) -> dict:
     from fmpy.util import read_ref_opt_file
+
     return read_ref_opt_file(str(path))
 
 
@@ -231,11 +244,20 @@ def write_folder(fmu: Path, out_dir: Path) -> Path:
         (folder / f"{model}_in.csv").unlink(missing_ok=True)
     ref = simulate(fmu, opt, table_in, md)
     write_csv(folder / f"{model}_ref.csv", ["time"] + [v.name for v in outputs(md)], ref)
-    (folder / "README.md").write_text(README.format(
-        model=model, tool=TOOL, version=tool_version(), platform=PLATFORM, stride=stride(opt),
-        inputs=", ".join(v.name for v in ins) + " (generic deterministic sines, see wingflap/fmi/crosscheck.py)"
-        if ins else "none: the FMU has no inputs, so no _in.csv",
-        outputs=", ".join(v.name for v in outputs(md)), **opt))
+    (folder / "README.md").write_text(
+        README.format(
+            model=model,
+            tool=TOOL,
+            version=tool_version(),
+            platform=PLATFORM,
+            stride=stride(opt),
+            inputs=", ".join(v.name for v in ins) + " (generic deterministic sines, see wingflap/fmi/crosscheck.py)"
+            if ins
+            else "none: the FMU has no inputs, so no _in.csv",
+            outputs=", ".join(v.name for v in outputs(md)),
+            **opt,
+        )
+    )
     return folder
 
 
@@ -251,6 +273,7 @@ def write_all(fmus: dict, out_dir: Path) -> dict:
 
 # ------------------------------------------------------------------- check
 
+
 def check_folder(folder: Path, fmu: Path | None = None) -> list:
     """Problems of a cross-check folder (empty list: it passes).
 
@@ -263,6 +286,7 @@ def check_folder(folder: Path, fmu: Path | None = None) -> list:
     import warnings
 
     from fmpy import read_model_description
+
     with warnings.catch_warnings():  # fmpy 0.3.32 uses scipy's deprecated ndimage.filters
         warnings.simplefilter("ignore", DeprecationWarning)
         from fmpy.cross_check import validate_result
@@ -305,8 +329,10 @@ def check_folder(folder: Path, fmu: Path | None = None) -> list:
         scale = max(np.ptp(ref[:, j]), np.max(np.abs(ref[:, j])), 1e-300)
         err = np.max(np.abs(fresh[:, j] - ref[:, j])) / scale
         if not err <= opt["RelTol"]:
-            problems.append(f"output {name}: a fresh run differs from the reference by "
-                            f"{err:.3g} of its range (RelTol {opt['RelTol']:g})")
+            problems.append(
+                f"output {name}: a fresh run differs from the reference by "
+                f"{err:.3g} of its range (RelTol {opt['RelTol']:g})"
+            )
     fmpy_ref = fmpy_read_csv(str(folder / f"{model}_ref.csv"))
     fmpy_res = fmpy_ref.copy()
     for j, name in enumerate(fmpy_ref.dtype.names):

@@ -7,6 +7,7 @@ the scenario layer checks), ``fmi_version`` tells which API drives the FMU,
 and the FMI 3.0 input derivatives (inputs with a ``derivative`` attribute,
 wingflap's ``der(u)``) are ``input_derivative_vrs`` (such an FMU accepts input
 derivatives: ``can_interpolate_inputs``)."""
+
 from __future__ import annotations
 
 import os
@@ -20,12 +21,12 @@ from wingflap.fmi.platforms import NATIVE as _NATIVE
 class VariableInfo:
     name: str
     value_reference: int
-    type: str              # Real, Integer, Boolean, String, Enumeration
+    type: str  # Real, Integer, Boolean, String, Enumeration
     causality: str
     variability: str
     unit: str | None
     start: object
-    depends_on_inputs: bool | None = None   # outputs: does it depend on any input
+    depends_on_inputs: bool | None = None  # outputs: does it depend on any input
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,7 @@ class ModelInfo:
     model_name: str
     guid: str
     model_identifier: str
-    variables: dict          # name -> VariableInfo
+    variables: dict  # name -> VariableInfo
     can_interpolate_inputs: bool
     max_output_derivative_order: int
     fmi_version: str = "2.0"
@@ -63,8 +64,7 @@ def _model_info_cached(path: str, mtime: float) -> ModelInfo:
     for u in md.outputs:
         d = u.dependencies
         # FMI 2.0: no 'dependencies' attribute = depends on all knowns (inputs)
-        dep[u.variable.name] = True if d is None else any(
-            x.causality == "input" for x in d)
+        dep[u.variable.name] = True if d is None else any(x.causality == "input" for x in d)
     fmi3 = str(md.fmiVersion).startswith("3")
     variables = {}
     input_ders = {}
@@ -72,22 +72,44 @@ def _model_info_cached(path: str, mtime: float) -> ModelInfo:
         unit = v.declaredType.unit if (v.unit is None and v.declaredType is not None) else v.unit
         vtype = _FMI3_TYPES.get(v.type, v.type) if fmi3 else v.type
         variables[v.name] = VariableInfo(
-            name=v.name, value_reference=v.valueReference, type=vtype, causality=v.causality,
-            variability=v.variability, unit=unit or None, start=v.start,
-            depends_on_inputs=dep.get(v.name) if v.causality == "output" else None)
+            name=v.name,
+            value_reference=v.valueReference,
+            type=vtype,
+            causality=v.causality,
+            variability=v.variability,
+            unit=unit or None,
+            start=v.start,
+            depends_on_inputs=dep.get(v.name) if v.causality == "output" else None,
+        )
         if fmi3 and v.causality == "input" and v.derivative is not None and v.derivative.causality == "input":
             input_ders[v.derivative.name] = v.valueReference
     # FMI 3.0 has no canInterpolateInputs: input derivatives are variables
     interpolates = bool(input_ders) if fmi3 else bool(cs.canInterpolateInputs)
-    return ModelInfo(md.modelName, md.guid, cs.modelIdentifier, variables,
-                     interpolates, int(cs.maxOutputDerivativeOrder or 0),
-                     fmi_version=str(md.fmiVersion), input_derivative_vrs=input_ders)
+    return ModelInfo(
+        md.modelName,
+        md.guid,
+        cs.modelIdentifier,
+        variables,
+        interpolates,
+        int(cs.maxOutputDerivativeOrder or 0),
+        fmi_version=str(md.fmiVersion),
+        input_derivative_vrs=input_ders,
+    )
 
 
 # FMI 3.0 types -> the interface type names of FMI 2.0 (the scenario layer's)
-_FMI3_TYPES = {"Float64": "Real", "Float32": "Real", "Int32": "Integer", "Int64": "Integer",
-               "Int16": "Integer", "Int8": "Integer", "UInt32": "Integer", "UInt16": "Integer",
-               "UInt8": "Integer", "UInt64": "Integer"}
+_FMI3_TYPES = {
+    "Float64": "Real",
+    "Float32": "Real",
+    "Int32": "Integer",
+    "Int64": "Integer",
+    "Int16": "Integer",
+    "Int8": "Integer",
+    "UInt32": "Integer",
+    "UInt16": "Integer",
+    "UInt8": "Integer",
+    "UInt64": "Integer",
+}
 
 
 def model_info(path) -> ModelInfo:
@@ -98,8 +120,8 @@ def model_info(path) -> ModelInfo:
 
 # ------------------------------------------------------------ the binary
 
-PLATFORM = _NATIVE.fmi2            # the machine's own binaries folder (linux64)
-PLATFORM_FMI3 = _NATIVE.fmi3       # FMI 3.0's platform tuple folder (x86_64-linux)
+PLATFORM = _NATIVE.fmi2  # the machine's own binaries folder (linux64)
+PLATFORM_FMI3 = _NATIVE.fmi3  # FMI 3.0's platform tuple folder (x86_64-linux)
 _EM_X86_64, _ET_DYN, _PT_LOAD = 62, 3, 1
 
 
@@ -120,23 +142,27 @@ def check_elf(data: bytes, what: str) -> None:
         raise BinaryError(f"{what} is not a 64-bit little-endian ELF file (not built for {PLATFORM})")
     e_type, e_machine = struct.unpack_from("<HH", data, 16)
     if e_machine != _EM_X86_64:
-        raise BinaryError(f"{what} is built for another machine (ELF e_machine {e_machine}, "
-                          f"{PLATFORM} needs x86-64 = {_EM_X86_64})")
+        raise BinaryError(
+            f"{what} is built for another machine (ELF e_machine {e_machine}, {PLATFORM} needs x86-64 = {_EM_X86_64})"
+        )
     if e_type != _ET_DYN:
         raise BinaryError(f"{what} is not a shared library (ELF type {e_type})")
     phoff, shoff = struct.unpack_from("<QQ", data, 32)
     phentsize, phnum, shentsize, shnum = struct.unpack_from("<HHHH", data, 54)
     if phoff + phnum * phentsize > size:
-        raise BinaryError(f"{what} is truncated: its program headers end at byte "
-                          f"{phoff + phnum * phentsize}, the file has {size}")
+        raise BinaryError(
+            f"{what} is truncated: its program headers end at byte {phoff + phnum * phentsize}, the file has {size}"
+        )
     if shnum and shoff + shnum * shentsize > size:
-        raise BinaryError(f"{what} is truncated: its section headers end at byte "
-                          f"{shoff + shnum * shentsize}, the file has {size}")
+        raise BinaryError(
+            f"{what} is truncated: its section headers end at byte {shoff + shnum * shentsize}, the file has {size}"
+        )
     for k in range(phnum):
         p_type, _, p_offset, _, _, p_filesz = struct.unpack_from("<IIQQQQ", data, phoff + k * phentsize)
         if p_type == _PT_LOAD and p_offset + p_filesz > size:
-            raise BinaryError(f"{what} is truncated: a loadable segment ends at byte "
-                              f"{p_offset + p_filesz}, the file has {size}")
+            raise BinaryError(
+                f"{what} is truncated: a loadable segment ends at byte {p_offset + p_filesz}, the file has {size}"
+            )
 
 
 @lru_cache(maxsize=64)

@@ -22,6 +22,7 @@ set in Continuous-Time Mode); Integer, Boolean and discrete inputs are held.
 Values are SI as the FMU's units are; A in 1/s etc. as its variables' units
 give.  docs/layer/directional_derivatives.md.
 """
+
 from __future__ import annotations
 
 import math
@@ -32,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-RELATIVE_STEP = float(np.finfo(float).eps) ** (1.0 / 3.0)   # 6.06e-6
+RELATIVE_STEP = float(np.finfo(float).eps) ** (1.0 / 3.0)  # 6.06e-6
 METHODS = ("auto", "exact", "differences")
 
 
@@ -60,8 +61,8 @@ class Linearization:
     u: np.ndarray
     y: np.ndarray
     dx: np.ndarray
-    method: str                 # "directional derivatives" or "central differences"
-    interface: str              # "ModelExchange" or "CoSimulation"
+    method: str  # "directional derivatives" or "central differences"
+    interface: str  # "ModelExchange" or "CoSimulation"
     fmi_version: str
     model: str
     units: dict = field(default_factory=dict)
@@ -74,16 +75,28 @@ class Linearization:
         """A JSON-ready dictionary (matrices as row lists)."""
         ev = self.eigenvalues()
         return {
-            "model": self.model, "fmi_version": self.fmi_version, "interface": self.interface,
-            "method": self.method, "states": list(self.states), "inputs": list(self.inputs),
-            "outputs": list(self.outputs), "units": dict(self.units),
-            "x": self.x.tolist(), "u": self.u.tolist(), "y": self.y.tolist(), "dx": self.dx.tolist(),
-            "A": self.A.tolist(), "B": self.B.tolist(), "C": self.C.tolist(), "D": self.D.tolist(),
+            "model": self.model,
+            "fmi_version": self.fmi_version,
+            "interface": self.interface,
+            "method": self.method,
+            "states": list(self.states),
+            "inputs": list(self.inputs),
+            "outputs": list(self.outputs),
+            "units": dict(self.units),
+            "x": self.x.tolist(),
+            "u": self.u.tolist(),
+            "y": self.y.tolist(),
+            "dx": self.dx.tolist(),
+            "A": self.A.tolist(),
+            "B": self.B.tolist(),
+            "C": self.C.tolist(),
+            "D": self.D.tolist(),
             "eigenvalues": [[float(e.real), float(e.imag)] for e in ev],
         }
 
 
 # ------------------------------------------------------------------ the FMU
+
 
 class _Instance:
     """One fmpy instance (FMI 2.0 or 3.0, ME or CS), its error log kept so that a
@@ -91,18 +104,22 @@ class _Instance:
 
     def __init__(self, fmu: Path, md, me: bool, work: str):
         from fmpy import extract
+
         self.md, self.me, self.v3 = md, me, md.fmiVersion.startswith("3")
         self.log: list = []
         unzipped = extract(str(fmu), work)
         iface = md.modelExchange if me else md.coSimulation
-        kw = dict(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=iface.modelIdentifier,
-                  instanceName="linearize")
+        kw = dict(
+            guid=md.guid, unzipDirectory=unzipped, modelIdentifier=iface.modelIdentifier, instanceName="linearize"
+        )
         if self.v3:
             from fmpy.fmi3 import FMU3Model, FMU3Slave
+
             self.fmu = (FMU3Model if me else FMU3Slave)(**kw)
 
             def log3(env, status, category, message):
                 self.log.append((int(status), (message or b"").decode("utf-8", "replace")))
+
             self.fmu.instantiate(loggingOn=False, logMessage=log3)
         else:
             from fmpy.fmi2 import (
@@ -115,10 +132,12 @@ class _Instance:
                 fmi2CallbackLoggerTYPE,
                 free,
             )
+
             self.fmu = (FMU2Model if me else FMU2Slave)(**kw)
 
             def log2(env, inst, status, category, message):
                 self.log.append((int(status), (message or b"").decode("utf-8", "replace")))
+
             cb = fmi2CallbackFunctions()
             cb.logger = fmi2CallbackLoggerTYPE(log2)
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -130,7 +149,7 @@ class _Instance:
         """fn(*args); an FMI error becomes LinearizeError with the FMU's last message."""
         try:
             return fn(*args)
-        except Exception as e:     # fmpy's FMICallException and the like
+        except Exception as e:  # fmpy's FMICallException and the like
             errors = [m for s, m in self.log if s >= 3] or [str(e)]
             raise LinearizeError(f"{what}: {errors[-1].strip()}", failed=True) from None
 
@@ -163,14 +182,14 @@ class _Instance:
             self.call("fmi3EnterInitializationMode", f.enterInitializationMode, None, t0)
         else:
             self.call("fmi2SetupExperiment", f.setupExperiment, None, t0)
-        for var, value in values.items():     # parameters and inputs (initial = exact) before init
+        for var, value in values.items():  # parameters and inputs (initial = exact) before init
             self.set(var, value)
         if not self.v3:
             self.call("fmi2EnterInitializationMode", f.enterInitializationMode)
         self.call("exiting Initialization Mode", f.exitInitializationMode)
         if not self.me:
             return
-        for _ in range(1000):           # the initial event iteration
+        for _ in range(1000):  # the initial event iteration
             if self.v3:
                 again = self.call("fmi3UpdateDiscreteStates", f.updateDiscreteStates)[0]
             else:
@@ -203,13 +222,15 @@ class _Instance:
     def directional(self, unknowns: list, known: int) -> np.ndarray:
         if not unknowns:
             return np.zeros(0)
-        return np.array(self.call("getDirectionalDerivative", self.fmu.getDirectionalDerivative,
-                                  list(unknowns), [known], [1.0]), float)
+        return np.array(
+            self.call("getDirectionalDerivative", self.fmu.getDirectionalDerivative, list(unknowns), [known], [1.0]),
+            float,
+        )
 
     def close(self) -> None:
         try:
             self.fmu.terminate()
-        except Exception:      # an instance in its error state: freeing it is all that is left
+        except Exception:  # an instance in its error state: freeing it is all that is left
             pass
         try:
             self.fmu.freeInstance()
@@ -225,6 +246,7 @@ def _resolve(md, values: Mapping | None) -> dict:
     """{name: value} -> {variable: SI value}: parameters, inputs, and start values
     with initial = exact (e.g. the states of the Reference-FMUs' VanDerPol)."""
     from wingflap.units import UnitError, to_si
+
     by_name = {v.name: v for v in md.modelVariables}
     out = {}
     for name, value in (values or {}).items():
@@ -232,13 +254,16 @@ def _resolve(md, values: Mapping | None) -> dict:
         if var is None:
             raise LinearizeError(f"{md.modelName} has no variable {name!r}")
         if var.causality not in ("parameter", "input") and var.initial != "exact":
-            raise LinearizeError(f"{name} has causality {var.causality}: only parameters, inputs and "
-                                 "start values with initial = exact can be set")
+            raise LinearizeError(
+                f"{name} has causality {var.causality}: only parameters, inputs and "
+                "start values with initial = exact can be set"
+            )
         if var.causality == "parameter" and var.variability == "constant":
             raise LinearizeError(f"{name} is a constant")
         try:
-            out[var] = to_si(value, getattr(var, "unit", None) or getattr(getattr(var, "declaredType", None),
-                                                                            "unit", None))
+            out[var] = to_si(
+                value, getattr(var, "unit", None) or getattr(getattr(var, "declaredType", None), "unit", None)
+            )
         except UnitError as e:
             raise LinearizeError(f"{name}: {e}") from None
     return out
@@ -249,6 +274,7 @@ def _provides_directional_derivatives(fmu: Path, me: bool) -> bool:
     providesDirectionalDerivatives under FMI 2.0's name, so always False there."""
     import xml.etree.ElementTree as ET
     import zipfile
+
     with zipfile.ZipFile(fmu) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
     el = root.find("ModelExchange" if me else "CoSimulation")
@@ -256,8 +282,13 @@ def _provides_directional_derivatives(fmu: Path, me: bool) -> bool:
     return flag.strip().lower() in ("true", "1")
 
 
-def linearize(fmu, values: Mapping | None = None, method: str = "auto",
-              relative_step: float = RELATIVE_STEP, start_time: float | None = None) -> Linearization:
+def linearize(
+    fmu,
+    values: Mapping | None = None,
+    method: str = "auto",
+    relative_step: float = RELATIVE_STEP,
+    start_time: float | None = None,
+) -> Linearization:
     """Linearise ``fmu`` (a path) at the operating point its start values and
     ``values`` ({name: value}, SI numbers or strings with units) give.
 
@@ -287,24 +318,33 @@ def linearize(fmu, values: Mapping | None = None, method: str = "auto",
         raise LinearizeError(f"{fmu}: neither Model Exchange nor co-simulation")
     provides = _provides_directional_derivatives(fmu, me)
     if method == "exact" and not provides:
-        raise LinearizeError(f"{fmu.name}: does not provide directional derivatives "
-                             f"(providesDirectionalDerivative = false); use method 'differences'")
+        raise LinearizeError(
+            f"{fmu.name}: does not provide directional derivatives "
+            f"(providesDirectionalDerivative = false); use method 'differences'"
+        )
     exact = provides and method != "differences"
     settable = _resolve(md, values)
-    t0 = start_time if start_time is not None else (
-        float(md.defaultExperiment.startTime) if md.defaultExperiment and md.defaultExperiment.startTime else 0.0)
+    t0 = (
+        start_time
+        if start_time is not None
+        else (float(md.defaultExperiment.startTime) if md.defaultExperiment and md.defaultExperiment.startTime else 0.0)
+    )
 
     ders = [d.variable for d in md.derivatives] if me else []
     states = [d.derivative for d in ders]
     # an input that is the derivative of another (FMI 3.0 der(u): first-order
     # hold in co-simulation) is not an input of the model's equations
-    inputs = [v for v in md.modelVariables
-              if v.causality == "input" and _continuous_real(v) and getattr(v, "derivative", None) is None]
+    inputs = [
+        v
+        for v in md.modelVariables
+        if v.causality == "input" and _continuous_real(v) and getattr(v, "derivative", None) is None
+    ]
     outputs = [u.variable for u in md.outputs if _continuous_real(u.variable)]
     arrays = [v.name for v in states + inputs + outputs if getattr(v, "dimensions", None)]
     if arrays:
-        raise LinearizeError(f"{fmu.name}: {', '.join(arrays)} are arrays (FMI 3.0 Dimension): "
-                             "only scalar variables are linearised")
+        raise LinearizeError(
+            f"{fmu.name}: {', '.join(arrays)} are arrays (FMI 3.0 Dimension): only scalar variables are linearised"
+        )
     nx, nu, ny = len(states), len(inputs), len(outputs)
     # An output that is a state is a known (FMI: its dependencies are empty): its
     # rows of C and D are the identity's, whatever the FMU's derivatives say of it.
@@ -325,8 +365,10 @@ def linearize(fmu, values: Mapping | None = None, method: str = "auto",
                 for j, known in enumerate(states + inputs):
                     J[:, j] = inst.directional(unknowns, known.valueReference)
             else:
+
                 def f() -> np.ndarray:
                     return np.concatenate([inst.derivatives(nx) if nx else np.zeros(0), inst.get(out_vrs)])
+
                 nominal = inst.nominals(nx) if nx else np.zeros(0)
                 for j in range(nx):
                     h = relative_step * max(abs(x0[j]), abs(nominal[j]) or 1.0)
@@ -360,9 +402,20 @@ def linearize(fmu, values: Mapping | None = None, method: str = "auto",
         if unit:
             units[v.name] = unit
     return Linearization(
-        A=J[:nx, :nx], B=J[:nx, nx:], C=J[nx:, :nx], D=J[nx:, nx:],
-        states=tuple(v.name for v in states), inputs=tuple(v.name for v in inputs),
-        outputs=tuple(v.name for v in outputs), x=x0, u=u0, y=y0, dx=dx0,
+        A=J[:nx, :nx],
+        B=J[:nx, nx:],
+        C=J[nx:, :nx],
+        D=J[nx:, nx:],
+        states=tuple(v.name for v in states),
+        inputs=tuple(v.name for v in inputs),
+        outputs=tuple(v.name for v in outputs),
+        x=x0,
+        u=u0,
+        y=y0,
+        dx=dx0,
         method="directional derivatives" if exact else "central differences",
-        interface="ModelExchange" if me else "CoSimulation", fmi_version=md.fmiVersion,
-        model=md.modelName, units=units)
+        interface="ModelExchange" if me else "CoSimulation",
+        fmi_version=md.fmiVersion,
+        model=md.modelName,
+        units=units,
+    )

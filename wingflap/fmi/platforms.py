@@ -28,6 +28,7 @@ is put on the include path, so the hosts' sources are compiled unchanged.
 
 Imports: nothing of wingflap but wingflap.fmi.host (fmi layer).
 """
+
 from __future__ import annotations
 
 import functools
@@ -39,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 COMMON_CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off")
-WINE = "/usr/lib/wine/wine64"          # Debian's wine64 (not on PATH)
+WINE = "/usr/lib/wine/wine64"  # Debian's wine64 (not on PATH)
 AARCH64_SYSROOT = "/usr/aarch64-linux-gnu"
 
 
@@ -47,16 +48,16 @@ AARCH64_SYSROOT = "/usr/aarch64-linux-gnu"
 class Platform:
     """One target of the native FMUs' binaries."""
 
-    name: str                        # our name: linux64, win64, aarch64
-    fmi2: str | None                 # binaries/ folder in FMI 2.0 (None: FMI 2.0 has none)
-    fmi3: str                        # binaries/ folder in FMI 3.0 (platform tuple)
-    cc: str                          # the compiler (linux64: $CC overrides it)
-    cflags: tuple                    # for an FMU binary, after COMMON_CFLAGS
-    suffix: str                      # shared-library suffix
-    machine: str                     # what `file`/objdump call the architecture (for messages)
-    runner: tuple = ()               # command prefix that runs a program built for it here
+    name: str  # our name: linux64, win64, aarch64
+    fmi2: str | None  # binaries/ folder in FMI 2.0 (None: FMI 2.0 has none)
+    fmi3: str  # binaries/ folder in FMI 3.0 (platform tuple)
+    cc: str  # the compiler (linux64: $CC overrides it)
+    cflags: tuple  # for an FMU binary, after COMMON_CFLAGS
+    suffix: str  # shared-library suffix
+    machine: str  # what `file`/objdump call the architecture (for messages)
+    runner: tuple = ()  # command prefix that runs a program built for it here
     runner_env: dict = field(default_factory=dict)
-    host_libs: tuple = ("-ldl", "-lm")   # a C host's link libraries
+    host_libs: tuple = ("-ldl", "-lm")  # a C host's link libraries
     exe_suffix: str = ""
 
     def folder(self, fmi_version: str) -> str | None:
@@ -103,29 +104,50 @@ def _probe(cc: str, cflags: tuple) -> str | None:
     """Compile and link a shared library using libc and math.h with cc (once per process)."""
     with tempfile.TemporaryDirectory(prefix="wingflap-probe-") as tmp:
         src = Path(tmp) / "probe.c"
-        src.write_text("#include <math.h>\n#include <stdlib.h>\n#include <string.h>\n"
-                       "double wf_probe(double x) { char b[8]; memset(b, 0, sizeof b); "
-                       "return frexp(x, (int *)malloc(sizeof(int))) + b[0]; }\n")
-        r = subprocess.run([cc, *COMMON_CFLAGS, *cflags, str(src), "-o", str(Path(tmp) / "probe")],
-                           capture_output=True, text=True)
+        src.write_text(
+            "#include <math.h>\n#include <stdlib.h>\n#include <string.h>\n"
+            "double wf_probe(double x) { char b[8]; memset(b, 0, sizeof b); "
+            "return frexp(x, (int *)malloc(sizeof(int))) + b[0]; }\n"
+        )
+        r = subprocess.run(
+            [cc, *COMMON_CFLAGS, *cflags, str(src), "-o", str(Path(tmp) / "probe")], capture_output=True, text=True
+        )
     if r.returncode:
         first = (r.stderr.strip().splitlines() or ["failed"])[0]
         return f"{cc} cannot build a library here ({first})"
     return None
 
 
-LINUX64 = Platform("linux64", "linux64", "x86_64-linux", "cc",
-                   ("-fPIC", "-shared", "-fvisibility=hidden"), ".so", "x86-64")
+LINUX64 = Platform(
+    "linux64", "linux64", "x86_64-linux", "cc", ("-fPIC", "-shared", "-fvisibility=hidden"), ".so", "x86-64"
+)
 # the host .exe links statically: fmi2_host's clock_gettime is winpthread's
-WIN64 = Platform("win64", "win64", "x86_64-windows", "x86_64-w64-mingw32-gcc",
-                 ("-shared", "-static-libgcc"), ".dll", "x86-64 PE",
-                 runner=(WINE,), runner_env={"WINEDEBUG": "-all"}, host_libs=("-static", "-lpthread"),
-                 exe_suffix=".exe")
-AARCH64 = Platform("aarch64", None, "aarch64-linux", "aarch64-linux-gnu-gcc",
-                   ("-fPIC", "-shared", "-fvisibility=hidden"), ".so", "AArch64",
-                   runner=("qemu-aarch64",), runner_env={"QEMU_LD_PREFIX": AARCH64_SYSROOT})
+WIN64 = Platform(
+    "win64",
+    "win64",
+    "x86_64-windows",
+    "x86_64-w64-mingw32-gcc",
+    ("-shared", "-static-libgcc"),
+    ".dll",
+    "x86-64 PE",
+    runner=(WINE,),
+    runner_env={"WINEDEBUG": "-all"},
+    host_libs=("-static", "-lpthread"),
+    exe_suffix=".exe",
+)
+AARCH64 = Platform(
+    "aarch64",
+    None,
+    "aarch64-linux",
+    "aarch64-linux-gnu-gcc",
+    ("-fPIC", "-shared", "-fvisibility=hidden"),
+    ".so",
+    "AArch64",
+    runner=("qemu-aarch64",),
+    runner_env={"QEMU_LD_PREFIX": AARCH64_SYSROOT},
+)
 PLATFORMS = (LINUX64, WIN64, AARCH64)
-NATIVE = LINUX64                     # the build machine's own platform
+NATIVE = LINUX64  # the build machine's own platform
 BY_NAME = {p.name: p for p in PLATFORMS}
 
 
@@ -140,8 +162,9 @@ def by_folder(folder: str) -> Platform:
     for p in PLATFORMS:
         if folder in (p.fmi2, p.fmi3):
             return p
-    raise KeyError(f"unknown binaries folder {folder!r} "
-                   f"(known: {', '.join(f for p in PLATFORMS for f in (p.fmi2, p.fmi3) if f)})")
+    raise KeyError(
+        f"unknown binaries folder {folder!r} (known: {', '.join(f for p in PLATFORMS for f in (p.fmi2, p.fmi3) if f)})"
+    )
 
 
 # ------------------------------------------------------------- the C hosts
@@ -192,6 +215,7 @@ def compile_host(platform: Platform, fmi_version: str, out_dir: Path) -> Path:
     FileNotFoundError naming the compiler when it is not installed;
     RuntimeError with the compiler's messages when compiling fails."""
     from wingflap.fmi import host
+
     cc = platform.compiler()
     if cc is None:
         raise FileNotFoundError(f"no {platform.name} compiler {platform.cc!r} on PATH")
@@ -207,8 +231,7 @@ def compile_host(platform: Platform, fmi_version: str, out_dir: Path) -> Path:
             (shim / name).parent.mkdir(parents=True, exist_ok=True)
             (shim / name).write_text(text)
         inc = [f"-I{shim}"]
-    cmd = [cc, *COMMON_CFLAGS, *inc, f"-I{host.fmi_headers()}", str(source), "-o", str(out),
-           *platform.host_libs]
+    cmd = [cc, *COMMON_CFLAGS, *inc, f"-I{host.fmi_headers()}", str(source), "-o", str(out), *platform.host_libs]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode:
         raise RuntimeError(f"compiling the {platform.name} C host failed: {' '.join(cmd)}\n{r.stderr}")
@@ -230,17 +253,23 @@ def platform_spec(spec: str, unpacked: Path, platform: Platform) -> str:
     version = "3.0" if linux.parent.name == LINUX64.fmi3 else "2.0"
     binary = platform.library(unpacked, linux.stem, version)
     if not binary.is_file():
-        raise FileNotFoundError(f"the FMU has no {platform.name} binary "
-                                f"{binary.relative_to(Path(unpacked))}")
+        raise FileNotFoundError(f"the FMU has no {platform.name} binary {binary.relative_to(Path(unpacked))}")
     lines[lib] = f"library {host_path(binary, platform)}"
     res = next((i for i, l in enumerate(lines) if l.startswith("resources ")), None)
     if res is not None and platform is WIN64 and not lines[res].split(" ", 1)[1].startswith("file:"):
-        lines[res] = f"resources {host_path(Path(lines[res].split(' ', 1)[1]), platform)}\\"   # FMI 3.0: a path
+        lines[res] = f"resources {host_path(Path(lines[res].split(' ', 1)[1]), platform)}\\"  # FMI 3.0: a path
     return "\n".join(lines) + "\n"
 
 
-def run_host(platform: Platform | str, unpacked: Path, spec: str, host_binary: Path | None = None,
-             *, timeout: float = 600, workdir: Path | None = None):
+def run_host(
+    platform: Platform | str,
+    unpacked: Path,
+    spec: str,
+    host_binary: Path | None = None,
+    *,
+    timeout: float = 600,
+    workdir: Path | None = None,
+):
     """Run the package's C host built for ``platform`` on the unpacked FMU
     ``unpacked`` with the host spec ``spec`` (the text wingflap.fmi.host.spec_text
     or wingflap.check.checks.host_spec makes for linux64: it is pointed at the
@@ -251,6 +280,7 @@ def run_host(platform: Platform | str, unpacked: Path, spec: str, host_binary: P
     FileNotFoundError naming what is missing (compiler, wine/qemu, the
     platform's binary in the FMU)."""
     from wingflap.fmi import host
+
     platform = BY_NAME[platform] if isinstance(platform, str) else platform
     unpacked = Path(unpacked)
     why = platform.runner_missing()
@@ -264,7 +294,12 @@ def run_host(platform: Platform | str, unpacked: Path, spec: str, host_binary: P
         spec_file = Path(tmp) / "host.spec"
         spec_file.write_text(text)
         names = [l.split()[3] for l in text.splitlines() if l.startswith("output ")]
-        r = subprocess.run([*platform.runner, str(host_binary), host_path(spec_file, platform)],
-                           capture_output=True, text=True, timeout=timeout, env=platform.env())
+        r = subprocess.run(
+            [*platform.runner, str(host_binary), host_path(spec_file, platform)],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=platform.env(),
+        )
     rows, checks, failures, bench = host.parse(r.stdout)
     return host.HostResult(r.returncode, r.stdout, r.stderr, names, rows, checks, failures, bench)

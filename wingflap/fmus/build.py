@@ -14,6 +14,7 @@ Flavours (a scenario picks one per FMU with ``flavour = "..."``):
   (co-simulation, and Model Exchange where the model provides it) from the
   same model files (wingflap.fmus.fmi3, docs/layer/fmi3.md).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -32,7 +33,7 @@ class UnknownFMU(KeyError):
 
 def models(flavour: str = "native") -> list[str]:
     """The model names a flavour builds."""
-    if flavour in ("native", "fmi3"):     # fmi3: the native models' FMI 3.0 build
+    if flavour in ("native", "fmi3"):  # fmi3: the native models' FMI 3.0 build
         return available_models()
     return list(FMUS)
 

@@ -19,18 +19,27 @@ pythonfmu leaves out what FMI 2.0 checkers and importers need; ``repair`` adds i
 - DefaultExperiment if missing.
 Pure lxml-free standard library (xml.etree), so it runs anywhere.
 """
+
 from __future__ import annotations
 
 import datetime as _dt
 import xml.etree.ElementTree as ET
-from typing import Mapping
+from collections.abc import Mapping
 
 from wingflap import declarations as _decl
 
 _BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-_CHILD_ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions",
-                "LogCategories", "DefaultExperiment", "VendorAnnotations",
-                "ModelVariables", "ModelStructure")
+_CHILD_ORDER = (
+    "ModelExchange",
+    "CoSimulation",
+    "UnitDefinitions",
+    "TypeDefinitions",
+    "LogCategories",
+    "DefaultExperiment",
+    "VendorAnnotations",
+    "ModelVariables",
+    "ModelStructure",
+)
 
 
 def _fmt(x: float) -> str:
@@ -58,36 +67,51 @@ def check_interface(svs: list, model: str) -> None:
     start and description (a wiring check of the pythonfmu flavour's registration)."""
     declared = _decl.declaration(model).variables
     if len(svs) != len(declared):
-        raise ValueError(f"{model}: modelDescription.xml has {len(svs)} variables, "
-                         f"the declaration {len(declared)}")
+        raise ValueError(f"{model}: modelDescription.xml has {len(svs)} variables, the declaration {len(declared)}")
     for sv, v in zip(svs, declared):
         typed = sv[0] if len(sv) else None
-        got = {"name": sv.get("name"), "valueReference": sv.get("valueReference"),
-               "causality": sv.get("causality") or "local",
-               "variability": sv.get("variability") or "continuous",
-               "type": typed.tag if typed is not None else None,
-               "start": typed.get("start") if typed is not None else None,
-               "description": sv.get("description")}
-        want = {"name": v.name, "valueReference": str(v.value_reference), "causality": v.causality,
-                "variability": v.variability, "type": v.type, "start": _start_text(v),
-                "description": v.description}
+        got = {
+            "name": sv.get("name"),
+            "valueReference": sv.get("valueReference"),
+            "causality": sv.get("causality") or "local",
+            "variability": sv.get("variability") or "continuous",
+            "type": typed.tag if typed is not None else None,
+            "start": typed.get("start") if typed is not None else None,
+            "description": sv.get("description"),
+        }
+        want = {
+            "name": v.name,
+            "valueReference": str(v.value_reference),
+            "causality": v.causality,
+            "variability": v.variability,
+            "type": v.type,
+            "start": _start_text(v),
+            "description": v.description,
+        }
         if got["start"] is not None and want["start"] is not None and v.type == "Real":
             got["start"] = repr(float(got["start"]))
         for key in want:
             if got[key] != want[key]:
-                raise ValueError(f"{model}: variable {v.name!r} (value reference {v.value_reference}): "
-                                 f"{key} is {got[key]!r} in modelDescription.xml, "
-                                 f"{want[key]!r} in {_decl.declaration(model).path}")
+                raise ValueError(
+                    f"{model}: variable {v.name!r} (value reference {v.value_reference}): "
+                    f"{key} is {got[key]!r} in modelDescription.xml, "
+                    f"{want[key]!r} in {_decl.declaration(model).path}"
+                )
 
 
 def _date_time(now: _dt.datetime | None) -> str:
-    t = (now or _dt.datetime.now(_dt.timezone.utc)).astimezone(_dt.timezone.utc)
+    t = (now or _dt.datetime.now(_dt.UTC)).astimezone(_dt.UTC)
     return t.strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def repair(xml: bytes | str, depends: Mapping[str, list] | None = None,
-           units: Mapping[str, str] | None = None, now: _dt.datetime | None = None,
-           default_experiment: tuple = (0.0, 10.0, 1e-3), model: str | None = None) -> bytes:
+def repair(
+    xml: bytes | str,
+    depends: Mapping[str, list] | None = None,
+    units: Mapping[str, str] | None = None,
+    now: _dt.datetime | None = None,
+    default_experiment: tuple = (0.0, 10.0, 1e-3),
+    model: str | None = None,
+) -> bytes:
     """The repaired modelDescription.xml (UTF-8 bytes).
 
     model: a declared model (wingflap/models/<model>.toml): the variables must be
@@ -110,11 +134,11 @@ def repair(xml: bytes | str, depends: Mapping[str, list] | None = None,
 
     mv = root.find("ModelVariables")
     svs = list(mv.findall("ScalarVariable")) if mv is not None else []
-    index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}   # FMI indices are 1-based
+    index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}  # FMI indices are 1-based
     inputs = [sv.get("name") for sv in svs if sv.get("causality") == "input"]
     outputs = [sv.get("name") for sv in svs if sv.get("causality") == "output"]
     names = {sv.get("name") for sv in svs}
-    stated = {}   # output -> inputs, as the XML states them (WingflapSlave.to_xml)
+    stated = {}  # output -> inputs, as the XML states them (WingflapSlave.to_xml)
     for u in root.findall("ModelStructure/Outputs/Unknown"):
         if u.get("dependencies") is not None:
             out = svs[int(u.get("index")) - 1].get("name")
@@ -124,10 +148,12 @@ def repair(xml: bytes | str, depends: Mapping[str, list] | None = None,
         declared = _decl.declaration(model).variables
         given_units = {v.name: v.unit for v in declared if v.unit}
         depends = {v.name: v.dependencies(inputs) for v in declared if v.causality == "output"}
-        for out, ins in stated.items():    # what the slave wrote must be the declared
+        for out, ins in stated.items():  # what the slave wrote must be the declared
             if sorted(ins, key=index.get) != sorted(depends[out], key=index.get):
-                raise ValueError(f"{model}: output {out!r} depends on {ins} in modelDescription.xml, "
-                                 f"on {depends[out]} in the declaration")
+                raise ValueError(
+                    f"{model}: output {out!r} depends on {ins} in modelDescription.xml, "
+                    f"on {depends[out]} in the declaration"
+                )
     else:
         given_units = dict(units or {})
         depends = dict(stated if depends is None else depends)
@@ -146,15 +172,18 @@ def repair(xml: bytes | str, depends: Mapping[str, list] | None = None,
         written = real.get("unit")
         unit = given_units.get(name) if model is not None else given_units.get(name, written)
         if model is not None and written is not None and written != unit:
-            raise ValueError(f"{model}: variable {name!r} has unit {written!r} in modelDescription.xml, "
-                             f"{unit!r} in the declaration")
+            raise ValueError(
+                f"{model}: variable {name!r} has unit {written!r} in modelDescription.xml, {unit!r} in the declaration"
+            )
         real.attrib.pop("unit", None)
         real.attrib.pop("displayUnit", None)
         if not unit:
             continue
         if unit not in table:
-            raise ValueError(f"variable {name!r}: unit {unit!r} is not in {_decl.UNITS_FILE} "
-                             f"(units: {', '.join(table)}); add it there with its base units")
+            raise ValueError(
+                f"variable {name!r}: unit {unit!r} is not in {_decl.UNITS_FILE} "
+                f"(units: {', '.join(table)}); add it there with its base units"
+            )
         real.set("unit", unit)
         if table[unit].display_name:
             real.set("displayUnit", table[unit].display_name)
@@ -171,8 +200,7 @@ def repair(xml: bytes | str, depends: Mapping[str, list] | None = None,
 
     if root.find("DefaultExperiment") is None:
         start, stop, step = default_experiment
-        root.append(ET.Element("DefaultExperiment", startTime=_fmt(start),
-                               stopTime=_fmt(stop), stepSize=_fmt(step)))
+        root.append(ET.Element("DefaultExperiment", startTime=_fmt(start), stopTime=_fmt(stop), stepSize=_fmt(step)))
 
     # ModelStructure
     for out, ins in depends.items():
@@ -189,8 +217,12 @@ def repair(xml: bytes | str, depends: Mapping[str, list] | None = None,
         o = ET.SubElement(ms, "Outputs")
         for out in outputs:
             ins = depends.get(out, inputs)
-            ET.SubElement(o, "Unknown", index=str(index[out]),
-                          dependencies=" ".join(str(index[i]) for i in sorted(ins, key=index.get)))
+            ET.SubElement(
+                o,
+                "Unknown",
+                index=str(index[out]),
+                dependencies=" ".join(str(index[i]) for i in sorted(ins, key=index.get)),
+            )
     # FMI 2.0 section 2.2.8: InitialUnknowns lists the outputs and the calculated
     # parameters (all initial = calculated here), sorted by index.
     initial = [sv.get("name") for sv in svs if sv.get("causality") in ("output", "calculatedParameter")]

@@ -8,6 +8,7 @@ new model folder is documented with no edit by hand.
 
 Imports: wingflap.declarations and wingflap.paths.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -32,18 +33,22 @@ def variables_markdown(model: str = decl.PLANT, local: bool = False) -> str:
     """The interface table of ``model``'s docs, generated from the declaration
     (local: the Model Exchange states and derivatives instead of the interface)."""
     d = decl.declaration(model)
-    rows = ["| vr | name | causality | variability | type | unit (SI) | display unit | start (SI) "
-            "| paper (display) | check | description |",
-            "|---:|---|---|---|---|---|---|---:|---:|---|---|"]
+    rows = [
+        "| vr | name | causality | variability | type | unit (SI) | display unit | start (SI) "
+        "| paper (display) | check | description |",
+        "|---:|---|---|---|---|---|---|---:|---:|---|---|",
+    ]
     for v in d.variables:
         if (v.causality == "local") != local:
             continue
         start = "" if v.start is None else (str(int(v.start)) if v.type == "Integer" else f"{v.start:.10g}")
         paper = "" if v.paper is None else f"{v.paper:g}"
         check = v.rule.requirement() or (v.check if v.check not in (None, "finite") else "")
-        rows.append(f"| {v.value_reference} | `{v.name}` | {v.causality} | {v.variability} | {v.type} | "
-                    f"{v.unit or '1'} | {v.display_unit or ''} | {start} | {paper} | {check.replace('|', '/')} | "
-                    f"{v.description.replace('|', '/')} |")
+        rows.append(
+            f"| {v.value_reference} | `{v.name}` | {v.causality} | {v.variability} | {v.type} | "
+            f"{v.unit or '1'} | {v.display_unit or ''} | {start} | {paper} | {check.replace('|', '/')} | "
+            f"{v.description.replace('|', '/')} |"
+        )
     return "\n".join(rows) + "\n"
 
 

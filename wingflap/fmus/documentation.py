@@ -18,6 +18,7 @@ packaging time (wingflap.fmus.native.package_fmu) from:
 No ``model.png``: a block diagram is not derived from the declaration, and a drawing
 kept by hand would drift from it (docs/layer/documentation.md).
 """
+
 from __future__ import annotations
 
 import html
@@ -33,10 +34,14 @@ TEXT_NAME = "documentation.toml"
 PAGE = "documentation/index.html"
 TEXT_KEYS = ("summary", "equations", "notes", "references")
 # FMI 2.0 ScalarVariable type elements -> the FMI 3.0 element names
-FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String",
-              "Enumeration": "Enumeration"}
-COLUMNS = ("vr", "name", "causality", "variability", "type", "unit", "display unit", "start",
-           "description")
+FMI3_TYPES = {
+    "Real": "Float64",
+    "Integer": "Int32",
+    "Boolean": "Boolean",
+    "String": "String",
+    "Enumeration": "Enumeration",
+}
+COLUMNS = ("vr", "name", "causality", "variability", "type", "unit", "display unit", "start", "description")
 CSS = """body{font-family:sans-serif;max-width:72em;margin:1em auto;padding:0 1em;line-height:1.4}
 table{border-collapse:collapse;font-size:90%}th,td{border:1px solid #bbb;padding:2px 6px;text-align:left}
 th{background:#eee}td.vr,td.start{text-align:right;font-family:monospace}td.name{font-family:monospace}
@@ -66,8 +71,12 @@ def model_text(model: str) -> dict:
     documentation.toml, the declaration's description and no equations."""
     path = text_file(model)
     if not path.is_file():
-        return {"summary": decl.declaration(model).model.get("description", ""),
-                "equations": [], "notes": [], "references": []}
+        return {
+            "summary": decl.declaration(model).model.get("description", ""),
+            "equations": [],
+            "notes": [],
+            "references": [],
+        }
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as e:
@@ -92,22 +101,25 @@ def _xml_variables(root) -> dict:
     fmi3 = root.get("fmiVersion", "").startswith("3")
     mv = root.find("ModelVariables")
     out = {}
-    for el in (mv if mv is not None else []):
+    for el in mv if mv is not None else []:
         if not isinstance(el.tag, str):
-            continue                                   # comments
+            continue  # comments
         if fmi3:
             typed, vtype = el, el.tag
         else:
             typed = next((c for c in el if isinstance(c.tag, str)), None)
             vtype = typed.tag if typed is not None else None
         out[el.get("name")] = {
-            "vr": int(el.get("valueReference")), "causality": el.get("causality") or "local",
-            "variability": el.get("variability") or ("continuous" if vtype in ("Real", "Float64", "Float32")
-                                                     else "discrete"),
-            "type": vtype, "unit": typed.get("unit") if typed is not None else None,
+            "vr": int(el.get("valueReference")),
+            "causality": el.get("causality") or "local",
+            "variability": el.get("variability")
+            or ("continuous" if vtype in ("Real", "Float64", "Float32") else "discrete"),
+            "type": vtype,
+            "unit": typed.get("unit") if typed is not None else None,
             "display unit": typed.get("displayUnit") if typed is not None else None,
             "start": typed.get("start") if typed is not None else None,
-            "description": el.get("description") or ""}
+            "description": el.get("description") or "",
+        }
     return out
 
 
@@ -127,20 +139,40 @@ def rows(model: str, root) -> list[dict]:
         x = xml.get(v.name)
         if x is None or x["vr"] != v.value_reference or x["causality"] != v.causality:
             got = "missing" if x is None else f"value reference {x['vr']}, causality {x['causality']}"
-            raise DocumentationError(f"{model}: variable {v.name!r} is value reference {v.value_reference}, "
-                                     f"causality {v.causality} in {decl.declaration(model).path}, but "
-                                     f"{got} in modelDescription.xml")
-        out.append({"vr": str(v.value_reference), "name": v.name, "causality": v.causality,
-                    "variability": v.variability, "type": FMI3_TYPES.get(v.type, v.type) if fmi3 else v.type,
-                    "unit": v.unit or "", "display unit": v.display_unit or "", "start": _start(v),
-                    "description": v.description})
+            raise DocumentationError(
+                f"{model}: variable {v.name!r} is value reference {v.value_reference}, "
+                f"causality {v.causality} in {decl.declaration(model).path}, but "
+                f"{got} in modelDescription.xml"
+            )
+        out.append(
+            {
+                "vr": str(v.value_reference),
+                "name": v.name,
+                "causality": v.causality,
+                "variability": v.variability,
+                "type": FMI3_TYPES.get(v.type, v.type) if fmi3 else v.type,
+                "unit": v.unit or "",
+                "display unit": v.display_unit or "",
+                "start": _start(v),
+                "description": v.description,
+            }
+        )
     declared = {r["name"] for r in out}
     for name, x in sorted(xml.items(), key=lambda kv: kv[1]["vr"]):
         if name not in declared:
-            out.append({"vr": str(x["vr"]), "name": name, "causality": x["causality"],
-                        "variability": x["variability"], "type": x["type"] or "", "unit": x["unit"] or "",
-                        "display unit": x["display unit"] or "", "start": x["start"] or "",
-                        "description": x["description"]})
+            out.append(
+                {
+                    "vr": str(x["vr"]),
+                    "name": name,
+                    "causality": x["causality"],
+                    "variability": x["variability"],
+                    "type": x["type"] or "",
+                    "unit": x["unit"] or "",
+                    "display unit": x["display unit"] or "",
+                    "start": x["start"] or "",
+                    "description": x["description"],
+                }
+            )
     return out
 
 
@@ -149,11 +181,15 @@ def interfaces(root) -> dict:
     kinds = [k for k in ("CoSimulation", "ModelExchange", "ScheduledExecution") if root.find(k) is not None]
     first = root.find(kinds[0]) if kinds else None
     exp = root.find("DefaultExperiment")
-    return {"fmiVersion": root.get("fmiVersion", ""), "interfaces": kinds,
-            "modelIdentifier": first.get("modelIdentifier") if first is not None else "",
-            "token": root.get("instantiationToken") or root.get("guid") or "",
-            "version": root.get("version") or "", "generationTool": root.get("generationTool") or "",
-            "defaultExperiment": dict(exp.attrib) if exp is not None else {}}
+    return {
+        "fmiVersion": root.get("fmiVersion", ""),
+        "interfaces": kinds,
+        "modelIdentifier": first.get("modelIdentifier") if first is not None else "",
+        "token": root.get("instantiationToken") or root.get("guid") or "",
+        "version": root.get("version") or "",
+        "generationTool": root.get("generationTool") or "",
+        "defaultExperiment": dict(exp.attrib) if exp is not None else {},
+    }
 
 
 def platforms(folder: Path) -> list[str]:
@@ -178,32 +214,52 @@ def page(model: str, root, binaries: list[str]) -> str:
     info = interfaces(root)
     fmi2 = info["fmiVersion"].startswith("2")
     title = f"{model}: {d.model.get('description', '')}".strip().rstrip(":")
-    out = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8"/>',
-           f"<title>{_e(title)}</title>", f"<style>{CSS}</style>", "</head>", "<body>",
-           f'<h1 id="model">{_e(model)}</h1>', f'<p class="summary">{_e(" ".join(text["summary"].split()))}</p>']
+    out = [
+        "<!DOCTYPE html>",
+        '<html lang="en">',
+        "<head>",
+        '<meta charset="utf-8"/>',
+        f"<title>{_e(title)}</title>",
+        f"<style>{CSS}</style>",
+        "</head>",
+        "<body>",
+        f'<h1 id="model">{_e(model)}</h1>',
+        f'<p class="summary">{_e(" ".join(text["summary"].split()))}</p>',
+    ]
     if text["equations"]:
-        out += ['<h2 id="equations">Equations</h2>', "<pre>"
-                + "\n".join(_e(s) for s in text["equations"]) + "</pre>"]
+        out += ['<h2 id="equations">Equations</h2>', "<pre>" + "\n".join(_e(s) for s in text["equations"]) + "</pre>"]
     if text["notes"]:
         out += ['<h2 id="notes">Notes</h2>'] + _list(text["notes"])
     out += ['<h2 id="fmi">FMI</h2>', "<table>", "<tbody>"]
     exp = info["defaultExperiment"]
-    for key, value in (("FMI version", info["fmiVersion"]), ("interfaces", ", ".join(info["interfaces"])),
-                       ("model identifier", info["modelIdentifier"]),
-                       ("instantiation token" if not fmi2 else "GUID", info["token"]),
-                       ("model version", info["version"]), ("generated by", info["generationTool"]),
-                       ("default experiment", ", ".join(f"{k} = {v} s" for k, v in exp.items())),
-                       ("platforms (binaries/)", ", ".join(binaries) or "none")):
+    for key, value in (
+        ("FMI version", info["fmiVersion"]),
+        ("interfaces", ", ".join(info["interfaces"])),
+        ("model identifier", info["modelIdentifier"]),
+        ("instantiation token" if not fmi2 else "GUID", info["token"]),
+        ("model version", info["version"]),
+        ("generated by", info["generationTool"]),
+        ("default experiment", ", ".join(f"{k} = {v} s" for k, v in exp.items())),
+        ("platforms (binaries/)", ", ".join(binaries) or "none"),
+    ):
         out.append(f"<tr><th>{_e(key)}</th><td>{_e(value)}</td></tr>")
-    out += ["</tbody>", "</table>",
-            f"<p>sources/ holds the C sources and buildDescription.xml: on another platform "
-            f"(macOS{', or ARM: FMI 2.0 names no ARM platform' if fmi2 else ''}) build the binary "
-            f"with <code>fmpy compile {_e(model)}.fmu</code>. The sources need only libc.</p>"]
-    out += ['<h2 id="variables">Variables</h2>',
-            "<p>Values in SI; display = factor &#215; SI for the display unit "
-            "(the paper's US units). Start values of outputs are computed.</p>",
-            '<table class="variables">', "<thead>", "<tr>" + "".join(f"<th>{_e(c)}</th>" for c in COLUMNS)
-            + "</tr>", "</thead>", "<tbody>"]
+    out += [
+        "</tbody>",
+        "</table>",
+        f"<p>sources/ holds the C sources and buildDescription.xml: on another platform "
+        f"(macOS{', or ARM: FMI 2.0 names no ARM platform' if fmi2 else ''}) build the binary "
+        f"with <code>fmpy compile {_e(model)}.fmu</code>. The sources need only libc.</p>",
+    ]
+    out += [
+        '<h2 id="variables">Variables</h2>',
+        "<p>Values in SI; display = factor &#215; SI for the display unit "
+        "(the paper's US units). Start values of outputs are computed.</p>",
+        '<table class="variables">',
+        "<thead>",
+        "<tr>" + "".join(f"<th>{_e(c)}</th>" for c in COLUMNS) + "</tr>",
+        "</thead>",
+        "<tbody>",
+    ]
     for r in rows(model, root):
         cells = "".join(f'<td class="{c.replace(" ", "-")}">{_e(r[c])}</td>' for c in COLUMNS)
         out.append(f'<tr data-name="{_e(r["name"])}">{cells}</tr>')

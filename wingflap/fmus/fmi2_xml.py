@@ -3,6 +3,7 @@ FMU, from the model's declaration.
 
 Imports: wingflap.declarations and wingflap.fmus.sources.
 """
+
 from __future__ import annotations
 
 from lxml import etree
@@ -30,45 +31,56 @@ def model_description_xml(model: str = decl.PLANT, sources: list[str] | None = N
     vs = d.variables
     if sources is None:
         sources = [p.name for p in source_files(model) if p.suffix == ".c"]
-    root = etree.Element("fmiModelDescription", {
-        "fmiVersion": "2.0",
-        "modelName": meta["name"],
-        "guid": meta["guid"],
-        "description": meta["description"],
-        "version": meta["version"],
-        "generationTool": "wingflap.fmus.native",
-        "variableNamingConvention": "structured",
-        "numberOfEventIndicators": str(d.event_indicators if d.model_exchange else 0),
-    })
+    root = etree.Element(
+        "fmiModelDescription",
+        {
+            "fmiVersion": "2.0",
+            "modelName": meta["name"],
+            "guid": meta["guid"],
+            "description": meta["description"],
+            "version": meta["version"],
+            "generationTool": "wingflap.fmus.native",
+            "variableNamingConvention": "structured",
+            "numberOfEventIndicators": str(d.event_indicators if d.model_exchange else 0),
+        },
+    )
     if d.model_exchange:
         # The same binary serves both interfaces (one modelIdentifier).  Nothing
         # is done in fmi2CompletedIntegratorStep: no step events.
-        me = etree.SubElement(root, "ModelExchange", {
+        me = etree.SubElement(
+            root,
+            "ModelExchange",
+            {
+                "modelIdentifier": meta["name"],
+                "needsExecutionTool": "false",
+                "completedIntegratorStepNotNeeded": "true",
+                "canBeInstantiatedOnlyOncePerProcess": "false",
+                "canNotUseMemoryManagementFunctions": "false",
+                "canGetAndSetFMUstate": "true",
+                "canSerializeFMUstate": "true",
+                "providesDirectionalDerivative": "true" if meta.get("directional_derivatives") else "false",
+            },
+        )
+        sf = etree.SubElement(me, "SourceFiles")
+        for name in sources:
+            etree.SubElement(sf, "File", name=name)
+    cs = etree.SubElement(
+        root,
+        "CoSimulation",
+        {
             "modelIdentifier": meta["name"],
             "needsExecutionTool": "false",
-            "completedIntegratorStepNotNeeded": "true",
+            "canHandleVariableCommunicationStepSize": "true",
+            "canInterpolateInputs": "true" if meta.get("interpolates_inputs") else "false",
+            "maxOutputDerivativeOrder": "0",
+            "canRunAsynchronuously": "false",
             "canBeInstantiatedOnlyOncePerProcess": "false",
             "canNotUseMemoryManagementFunctions": "false",
             "canGetAndSetFMUstate": "true",
             "canSerializeFMUstate": "true",
             "providesDirectionalDerivative": "true" if meta.get("directional_derivatives") else "false",
-        })
-        sf = etree.SubElement(me, "SourceFiles")
-        for name in sources:
-            etree.SubElement(sf, "File", name=name)
-    cs = etree.SubElement(root, "CoSimulation", {
-        "modelIdentifier": meta["name"],
-        "needsExecutionTool": "false",
-        "canHandleVariableCommunicationStepSize": "true",
-        "canInterpolateInputs": "true" if meta.get("interpolates_inputs") else "false",
-        "maxOutputDerivativeOrder": "0",
-        "canRunAsynchronuously": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false",
-        "canNotUseMemoryManagementFunctions": "false",
-        "canGetAndSetFMUstate": "true",
-        "canSerializeFMUstate": "true",
-        "providesDirectionalDerivative": "true" if meta.get("directional_derivatives") else "false",
-    })
+        },
+    )
     sf = etree.SubElement(cs, "SourceFiles")
     for name in sources:
         etree.SubElement(sf, "File", name=name)
@@ -90,22 +102,30 @@ def model_description_xml(model: str = decl.PLANT, sources: list[str] | None = N
     for name, text in LOG_CATEGORIES.items():
         etree.SubElement(lc, "Category", name=name, description=text)
 
-    etree.SubElement(root, "DefaultExperiment", {
-        "startTime": _fmt_number(meta.get("default_start", 0.0)),
-        "stopTime": _fmt_number(meta.get("default_stop", 10.0)),
-        "stepSize": _fmt_number(meta.get("default_step", 1e-3)),
-    })
+    etree.SubElement(
+        root,
+        "DefaultExperiment",
+        {
+            "startTime": _fmt_number(meta.get("default_start", 0.0)),
+            "stopTime": _fmt_number(meta.get("default_stop", 10.0)),
+            "stepSize": _fmt_number(meta.get("default_step", 1e-3)),
+        },
+    )
 
     mv = etree.SubElement(root, "ModelVariables")
-    index_of = {v.name: i + 1 for i, v in enumerate(vs)}    # ModelVariables index, 1-based
+    index_of = {v.name: i + 1 for i, v in enumerate(vs)}  # ModelVariables index, 1-based
     for v in vs:
-        attrs = {"name": v.name, "valueReference": str(v.value_reference),
-                 "description": v.description, "causality": v.causality,
-                 "variability": v.variability}
+        attrs = {
+            "name": v.name,
+            "valueReference": str(v.value_reference),
+            "description": v.description,
+            "causality": v.causality,
+            "variability": v.variability,
+        }
         if v.causality == "parameter":
             attrs["initial"] = "exact"
         elif v.causality in ("output", "calculatedParameter", "local"):
-            attrs["initial"] = "calculated"    # locals: the states (from parameters) and derivatives
+            attrs["initial"] = "calculated"  # locals: the states (from parameters) and derivatives
         sv = etree.SubElement(mv, "ScalarVariable", attrs)
         tattrs = {}
         if v.derivative_of is not None:
@@ -128,11 +148,11 @@ def model_description_xml(model: str = decl.PLANT, sources: list[str] | None = N
         for v in outs:
             # Knowns (FMI 2.0): inputs and continuous states.  A model without
             # declared states has none: its outputs depend on inputs only.
-            on_states = [] if v.name in states else \
-                (list(v.depends_on_states) if v.depends_on_states is not None else states)
+            on_states = (
+                [] if v.name in states else (list(v.depends_on_states) if v.depends_on_states is not None else states)
+            )
             deps = sorted(index[n] for n in v.dependencies(inputs) + on_states)
-            etree.SubElement(outputs, "Unknown", index=str(index[v.name]),
-                             dependencies=" ".join(str(i) for i in deps))
+            etree.SubElement(outputs, "Unknown", index=str(index[v.name]), dependencies=" ".join(str(i) for i in deps))
     if d.derivatives:
         # In the order of the continuous states; no dependency list: a
         # derivative may depend on every state and input (x' = f(x, u)).
@@ -143,8 +163,11 @@ def model_description_xml(model: str = decl.PLANT, sources: list[str] | None = N
     # calculated during initialisation; there they depend on parameters too:
     # no dependency list, which FMI 2.0 reads as "may depend on every known".
     # Sorted by index, as required.
-    initial = [v for v in vs if v.causality in ("output", "calculatedParameter")
-               or v.name in states or v.derivative_of is not None]
+    initial = [
+        v
+        for v in vs
+        if v.causality in ("output", "calculatedParameter") or v.name in states or v.derivative_of is not None
+    ]
     if initial:
         iu = etree.SubElement(ms, "InitialUnknowns")
         for v in initial:

@@ -34,6 +34,7 @@ into /tmp/x/fmi3/LQR.fmu; ``python build_fmu.py`` puts all of them into dist/fmi
 Imports: wingflap.declarations, wingflap.paths, wingflap.fmi.platforms and
 wingflap.fmus.native (fmus layer).
 """
+
 from __future__ import annotations
 
 import shutil
@@ -48,7 +49,7 @@ from wingflap.fmus import native as _native
 from wingflap.fmus.native import BuildError
 from wingflap.paths import FMU_SRC
 
-PLATFORM = plat.NATIVE.fmi3        # the build machine's platform tuple (FMI 2.0: linux64)
+PLATFORM = plat.NATIVE.fmi3  # the build machine's platform tuple (FMI 2.0: linux64)
 FMI_VERSION = "3.0"
 GLUE = "fmi3_glue.c"
 FMI2_GLUE = "fmi2_glue.c"
@@ -58,6 +59,7 @@ _FMI3_TYPE = {"Real": "Float64", "Integer": "Int32"}
 
 # ------------------------------------------------------------- variables
 
+
 @dataclass
 class Var3:
     """One variable of the FMI 3.0 model description."""
@@ -66,15 +68,15 @@ class Var3:
     value_reference: int
     causality: str
     variability: str
-    type: str                      # Float64, Int32
+    type: str  # Float64, Int32
     description: str
     unit: str | None = None
     display_unit: str | None = None
     start: float | int | None = None
     initial: str | None = None
     derivative: int | None = None  # value reference of the variable this is the derivative of
-    declared: object = None        # the declaration's Variable (None: FMI 3.0-only)
-    depends_on: list = field(default_factory=list)   # outputs: input names
+    declared: object = None  # the declaration's Variable (None: FMI 3.0-only)
+    depends_on: list = field(default_factory=list)  # outputs: input names
 
 
 @dataclass
@@ -82,13 +84,13 @@ class Layout:
     """The FMI 3.0 interface of one model: every variable, and the ME structure."""
 
     model: str
-    variables: list                # [Var3] in ModelVariables order
+    variables: list  # [Var3] in ModelVariables order
     time_vr: int
-    input_derivatives: dict        # input name -> value reference of der(input)
-    states: list                   # [(state Var3, derivative Var3)] in the state order
-    event_indicators: list         # [Var3]
+    input_derivatives: dict  # input name -> value reference of der(input)
+    states: list  # [(state Var3, derivative Var3)] in the state order
+    event_indicators: list  # [Var3]
     model_exchange: bool
-    units: dict                    # unit name -> decl.Unit (declared and derived)
+    units: dict  # unit name -> decl.Unit (declared and derived)
 
     def by_vr(self) -> dict:
         return {v.value_reference: v for v in self.variables}
@@ -134,26 +136,51 @@ def layout(model: str) -> Layout:
             initial = "calculated"
         if v.type not in _FMI3_TYPE:
             raise BuildError(f"{model}: variable {v.name!r} has type {v.type!r} (FMI 3.0 build: Real or Integer)")
-        w = Var3(v.name, v.value_reference, v.causality, v.variability, _FMI3_TYPE[v.type], v.description,
-                 unit=v.unit if v.type == "Real" else None,
-                 display_unit=v.display_unit if v.type == "Real" else None,
-                 start=start, initial=initial, declared=v,
-                 depends_on=v.dependencies([i.name for i in d.by_causality("input")]))
+        w = Var3(
+            v.name,
+            v.value_reference,
+            v.causality,
+            v.variability,
+            _FMI3_TYPE[v.type],
+            v.description,
+            unit=v.unit if v.type == "Real" else None,
+            display_unit=v.display_unit if v.type == "Real" else None,
+            start=start,
+            initial=initial,
+            declared=v,
+            depends_on=v.dependencies([i.name for i in d.by_causality("input")]),
+        )
         out.append(w)
         by_name[v.name] = w
-    time = Var3("time", n, "independent", "continuous", "Float64",
-                "simulation time (the independent variable)", unit="s" if "s" in units else None)
+    time = Var3(
+        "time",
+        n,
+        "independent",
+        "continuous",
+        "Float64",
+        "simulation time (the independent variable)",
+        unit="s" if "s" in units else None,
+    )
     vr = n + 1
     input_ders = {}
     if d.model.get("interpolates_inputs"):
         for v in d.by_causality("input"):
-            if v.type != "Real":      # fmi3_glue.c gives every input of such a model a der(<input>)
+            if v.type != "Real":  # fmi3_glue.c gives every input of such a model a der(<input>)
                 raise BuildError(f"{model}: interpolates_inputs, but input {v.name!r} is {v.type}, not Real")
             u = _derived_unit(v.unit, units)
-            w = Var3(f"der({v.name})", vr, "input", "continuous", "Float64",
-                     f"time derivative of input {v.name} over the coming step (first-order hold; "
-                     "FMI 2.0: fmi2SetRealInputDerivatives, order 1)",
-                     unit=u, display_unit=None, start=0.0, derivative=v.value_reference)
+            w = Var3(
+                f"der({v.name})",
+                vr,
+                "input",
+                "continuous",
+                "Float64",
+                f"time derivative of input {v.name} over the coming step (first-order hold; "
+                "FMI 2.0: fmi2SetRealInputDerivatives, order 1)",
+                unit=u,
+                display_unit=None,
+                start=0.0,
+                derivative=v.value_reference,
+            )
             out.append(w)
             input_ders[v.name] = vr
             vr += 1
@@ -167,9 +194,15 @@ def layout(model: str) -> Layout:
     zs = []
     nz = d.event_indicators if me else 0
     for k in range(nz):
-        w = Var3(f"event_indicator[{k + 1}]", vr, "local", "continuous", "Float64",
-                 f"event indicator {k + 1} of the model (an event where it changes sign)",
-                 initial="calculated")
+        w = Var3(
+            f"event_indicator[{k + 1}]",
+            vr,
+            "local",
+            "continuous",
+            "Float64",
+            f"event indicator {k + 1} of the model (an event where it changes sign)",
+            initial="calculated",
+        )
         out.append(w)
         zs.append(w)
         vr += 1
@@ -177,6 +210,7 @@ def layout(model: str) -> Layout:
 
 
 # ------------------------------------------------------ modelDescription
+
 
 def _num(x) -> str:
     return str(int(x)) if isinstance(x, int) and not isinstance(x, bool) else repr(float(x))
@@ -188,15 +222,18 @@ def model_description_xml(model: str) -> str:
     d = decl.declaration(model)
     meta = d.model
     lay = layout(model)
-    root = etree.Element("fmiModelDescription", {
-        "fmiVersion": "3.0",
-        "modelName": meta["name"],
-        "instantiationToken": meta["guid"],
-        "description": meta["description"],
-        "version": meta["version"],
-        "generationTool": GENERATION_TOOL,
-        "variableNamingConvention": "structured",
-    })
+    root = etree.Element(
+        "fmiModelDescription",
+        {
+            "fmiVersion": "3.0",
+            "modelName": meta["name"],
+            "instantiationToken": meta["guid"],
+            "description": meta["description"],
+            "version": meta["version"],
+            "generationTool": GENERATION_TOOL,
+            "variableNamingConvention": "structured",
+        },
+    )
     common = {
         "modelIdentifier": meta["name"],
         "needsExecutionTool": "false",
@@ -208,18 +245,25 @@ def model_description_xml(model: str) -> str:
         "providesPerElementDependencies": "false",
     }
     if lay.model_exchange:
-        etree.SubElement(root, "ModelExchange", {**common, "needsCompletedIntegratorStep": "false",
-                                                 "providesEvaluateDiscreteStates": "false"})
-    etree.SubElement(root, "CoSimulation", {
-        **common,
-        "canHandleVariableCommunicationStepSize": "true",
-        "maxOutputDerivativeOrder": "0",
-        "providesIntermediateUpdate": "false",
-        "mightReturnEarlyFromDoStep": "false",
-        "canReturnEarlyAfterIntermediateUpdate": "false",
-        "hasEventMode": "false",
-        "providesEvaluateDiscreteStates": "false",
-    })
+        etree.SubElement(
+            root,
+            "ModelExchange",
+            {**common, "needsCompletedIntegratorStep": "false", "providesEvaluateDiscreteStates": "false"},
+        )
+    etree.SubElement(
+        root,
+        "CoSimulation",
+        {
+            **common,
+            "canHandleVariableCommunicationStepSize": "true",
+            "maxOutputDerivativeOrder": "0",
+            "providesIntermediateUpdate": "false",
+            "mightReturnEarlyFromDoStep": "false",
+            "canReturnEarlyAfterIntermediateUpdate": "false",
+            "hasEventMode": "false",
+            "providesEvaluateDiscreteStates": "false",
+        },
+    )
 
     used = {v.unit for v in lay.variables if v.unit}
     ud = etree.SubElement(root, "UnitDefinitions")
@@ -238,16 +282,25 @@ def model_description_xml(model: str) -> str:
     for name, text in _native.LOG_CATEGORIES.items():
         etree.SubElement(lc, "Category", name=name, description=text.replace("fmi2", "fmi3"))
 
-    etree.SubElement(root, "DefaultExperiment", {
-        "startTime": _num(meta.get("default_start", 0.0)),
-        "stopTime": _num(meta.get("default_stop", 10.0)),
-        "stepSize": _num(meta.get("default_step", 1e-3)),
-    })
+    etree.SubElement(
+        root,
+        "DefaultExperiment",
+        {
+            "startTime": _num(meta.get("default_start", 0.0)),
+            "stopTime": _num(meta.get("default_stop", 10.0)),
+            "stepSize": _num(meta.get("default_step", 1e-3)),
+        },
+    )
 
     mv = etree.SubElement(root, "ModelVariables")
     for v in lay.variables:
-        attrs = {"name": v.name, "valueReference": str(v.value_reference), "description": v.description,
-                 "causality": v.causality, "variability": v.variability}
+        attrs = {
+            "name": v.name,
+            "valueReference": str(v.value_reference),
+            "description": v.description,
+            "causality": v.causality,
+            "variability": v.variability,
+        }
         if v.initial:
             attrs["initial"] = v.initial
         if v.unit:
@@ -285,8 +338,12 @@ def model_description_xml(model: str) -> str:
             etree.SubElement(ms, "Output", valueReference=str(v.value_reference), dependencies=deps(output_deps(v)))
     for _, dv in lay.states:
         # the derivatives of the state-space models depend on every state and input
-        etree.SubElement(ms, "ContinuousStateDerivative", valueReference=str(dv.value_reference),
-                         dependencies=deps(list(input_vrs.values()) + state_vrs))
+        etree.SubElement(
+            ms,
+            "ContinuousStateDerivative",
+            valueReference=str(dv.value_reference),
+            dependencies=deps(list(input_vrs.values()) + state_vrs),
+        )
     # Initial unknowns (FMI 3.0 2.4.8): outputs, calculated parameters, and the
     # continuous states and derivatives, all calculated; in Initialization Mode
     # they depend on the parameters (the design, the initial state) and on the
@@ -309,6 +366,7 @@ def model_description_xml(model: str) -> str:
 
 
 # ------------------------------------------------------------------ build
+
 
 def source_files(model: str) -> list[Path]:
     """build_native's sources of ``model`` with the FMI 3.0 glue in place of the FMI 2.0 one."""

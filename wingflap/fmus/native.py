@@ -18,6 +18,7 @@ it before they were split out (available_models, model_description_xml, ...).
 Imports: wingflap.declarations, wingflap.paths, wingflap.fmi.platforms and the
 modules above (fmus layer).
 """
+
 from __future__ import annotations
 
 import os
@@ -49,12 +50,12 @@ from wingflap.fmus.sources import (  # noqa: F401
 )
 from wingflap.paths import FMU_SRC  # noqa: F401
 
-PLATFORM = plat.NATIVE.fmi2        # the build machine's folder (linux64)
+PLATFORM = plat.NATIVE.fmi2  # the build machine's folder (linux64)
 CFLAGS = [*plat.COMMON_CFLAGS, *plat.NATIVE.cflags]
 LDLIBS = [f"-l{lib}" for lib in LIBRARIES]
 FMI_VERSION = "2.0"
 
-_told: set = set()                 # platforms whose absence was already said
+_told: set = set()  # platforms whose absence was already said
 
 
 def left_out(fmi_version: str) -> list:
@@ -68,23 +69,34 @@ def left_out(fmi_version: str) -> list:
         missing.append(p)
         if p.name not in _told:
             _told.add(p.name)
-            print(f"wingflap build: {why}: the FMUs carry no {p.name} binary (Debian: "
-                  f"{'gcc-mingw-w64-x86-64' if p is plat.WIN64 else 'gcc-aarch64-linux-gnu libc6-dev-arm64-cross'})",
-                  file=sys.stderr)
+            print(
+                f"wingflap build: {why}: the FMUs carry no {p.name} binary (Debian: "
+                f"{'gcc-mingw-w64-x86-64' if p is plat.WIN64 else 'gcc-aarch64-linux-gnu libc6-dev-arm64-cross'})",
+                file=sys.stderr,
+            )
     return missing
 
 
-def compile_binary(model: str, sources_dir: Path, out: Path, cc: str | None = None,
-                   platform: plat.Platform = plat.NATIVE) -> None:
+def compile_binary(
+    model: str, sources_dir: Path, out: Path, cc: str | None = None, platform: plat.Platform = plat.NATIVE
+) -> None:
     """Compile every .c in sources_dir into the shared library ``out`` for ``platform``
     (cc: the compiler instead of the platform's)."""
     cc = cc or platform.compiler() or (os.environ.get("CC", "cc") if platform is plat.NATIVE else platform.cc)
     if not shutil.which(cc):
-        raise BuildError(f"{model}: no C compiler {cc!r} on PATH for {platform.name} "
-                         "(install gcc, or set CC)")
+        raise BuildError(f"{model}: no C compiler {cc!r} on PATH for {platform.name} (install gcc, or set CC)")
     c_files = sorted(str(p) for p in sources_dir.glob("*.c"))
-    cmd = [cc, *plat.COMMON_CFLAGS, *platform.cflags, f"-I{sources_dir}", f"-I{fmi_headers_dir()}",
-           *c_files, "-o", str(out), *LDLIBS]
+    cmd = [
+        cc,
+        *plat.COMMON_CFLAGS,
+        *platform.cflags,
+        f"-I{sources_dir}",
+        f"-I{fmi_headers_dir()}",
+        *c_files,
+        "-o",
+        str(out),
+        *LDLIBS,
+    ]
     out.parent.mkdir(parents=True, exist_ok=True)
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
@@ -98,9 +110,17 @@ def compile_binaries(model: str, folder: Path, fmi_version: str, cc: str | None 
     built = [p for p in plat.for_fmi(fmi_version) if p not in missing]
     # one compiler process per platform at once (threads only wait for them)
     with ThreadPoolExecutor(max_workers=len(built)) as pool:
-        jobs = [pool.submit(compile_binary, model, folder / "sources",
-                            folder / "binaries" / p.folder(fmi_version) / f"{model}{p.suffix}",
-                            cc if p is plat.NATIVE else None, p) for p in built]
+        jobs = [
+            pool.submit(
+                compile_binary,
+                model,
+                folder / "sources",
+                folder / "binaries" / p.folder(fmi_version) / f"{model}{p.suffix}",
+                cc if p is plat.NATIVE else None,
+                p,
+            )
+            for p in built
+        ]
         for job in jobs:
             job.result()
     return built
@@ -138,10 +158,10 @@ def package_fmu(model: str, dist: Path, stage_into, tag: str = "build") -> Path:
     fmu = dist / f"{model}.fmu"
     with tempfile.TemporaryDirectory(prefix=f"wingflap-{tag}-{model}-", dir=dist) as tmp:
         folder = stage_into(model, Path(tmp) / "fmu")
-        documentation.write(model, folder)   # documentation/index.html, from the staged XML (issue 16)
+        documentation.write(model, folder)  # documentation/index.html, from the staged XML (issue 16)
         part = Path(tmp) / fmu.name
         zip_folder(folder, part)
-        os.replace(part, fmu)        # atomic: concurrent readers see old or new
+        os.replace(part, fmu)  # atomic: concurrent readers see old or new
     return fmu
 
 

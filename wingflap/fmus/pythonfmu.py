@@ -13,6 +13,7 @@ does the same for a script of one's own (controllers/template.py is the
 documented example): its units and dependencies come from what its class
 registered (fmu_common.WingflapSlave), not from a declaration.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -27,8 +28,15 @@ from wingflap.paths import CONTROLLERS_SRC, PACKAGE, flavour_dir
 
 # What the FMUs import from wingflap (nothing that needs fmpy/pythonfmu/matplotlib):
 # the laws, the declarations module and paths (which finds the declarations).
-BUNDLED = ("__init__.py", "paths.py", "declarations.py", "physics/__init__.py", "physics/model.py",
-           "physics/control.py", "physics/loads.py")
+BUNDLED = (
+    "__init__.py",
+    "paths.py",
+    "declarations.py",
+    "physics/__init__.py",
+    "physics/model.py",
+    "physics/control.py",
+    "physics/loads.py",
+)
 COMMON = "fmu_common.py"
 
 
@@ -40,6 +48,7 @@ def bundled_data() -> dict:
     files = {f"fmu_src/{m}/{decl.DECLARATION_NAME}": decl.declaration_file(m) for m in decl.model_names()}
     files[f"fmu_src/common/{decl.UNITS_FILE.name}"] = decl.UNITS_FILE
     return files
+
 
 # FMU name -> (script, extra controller files). The interface of each is its
 # declaration, fmu_src/<name>/model.toml.
@@ -108,6 +117,7 @@ def _stage_package(stage: Path) -> Path:
 def build_one(name: str, dist: Path) -> Path:
     """Build dist/<name>.fmu from its sources (always)."""
     from wingflap.extras import require
+
     FmuBuilder = require("pythonfmu", what="the pythonfmu flavour")[0].FmuBuilder
 
     script, extra = FMUS[name]
@@ -116,9 +126,13 @@ def build_one(name: str, dist: Path) -> Path:
         stage = Path(td)
         pkg = _stage_package(stage)
         project = [pkg, CONTROLLERS_SRC / COMMON] + [CONTROLLERS_SRC / f for f in extra]
-        out = FmuBuilder.build_FMU(CONTROLLERS_SRC / script, dest=stage / "out",
-                                   project_files=project,
-                                   canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+        out = FmuBuilder.build_FMU(
+            CONTROLLERS_SRC / script,
+            dest=stage / "out",
+            project_files=project,
+            canGetAndSetFMUstate=True,
+            canSerializeFMUstate=True,
+        )
         rewrite_model_description(out, model=name)
         target = dist / f"{name}.fmu"
         shutil.move(str(out), target)
@@ -131,7 +145,7 @@ def ensure_built(dist: Path | None = None, force: bool = False, models=None) -> 
     models: only those of these that the flavour has (default: all)."""
     dist = Path(dist) if dist else flavour_dir("pythonfmu")
     built = {}
-    for name in (FMUS if models is None else [m for m in FMUS if m in models]):
+    for name in FMUS if models is None else [m for m in FMUS if m in models]:
         fmu = dist / f"{name}.fmu"
         if force or is_stale(fmu, name):
             build_one(name, dist)
@@ -140,6 +154,7 @@ def ensure_built(dist: Path | None = None, force: bool = False, models=None) -> 
 
 
 # ------------------------------------------------------- a user's own slave
+
 
 def _reserved_names() -> tuple[set, set]:
     """(module names, model names) a user's script and class must not take: the
@@ -164,6 +179,7 @@ def build_user_fmu(script, dist=None, extra_files=()) -> Path:
     (default: dist/). Raises UserFmuError naming what is wrong.
     """
     from wingflap.extras import require
+
     FmuBuilder = require("pythonfmu", what="the pythonfmu flavour")[0].FmuBuilder
 
     script = Path(script).expanduser().resolve()
@@ -174,9 +190,14 @@ def build_user_fmu(script, dist=None, extra_files=()) -> Path:
     modules, reserved = _reserved_names()
     stem = script.stem
     if stem in modules or not stem.isidentifier():
-        raise UserFmuError(f"{script}: rename the script: {stem!r} is "
-                           + ("not a Python module name" if not stem.isidentifier() else
-                              f"a module of the built-in FMUs ({', '.join(sorted(modules))})"))
+        raise UserFmuError(
+            f"{script}: rename the script: {stem!r} is "
+            + (
+                "not a Python module name"
+                if not stem.isidentifier()
+                else f"a module of the built-in FMUs ({', '.join(sorted(modules))})"
+            )
+        )
     extra = [Path(f).expanduser().resolve() for f in extra_files]
     for f in extra:
         if not f.exists():
@@ -193,21 +214,27 @@ def build_user_fmu(script, dist=None, extra_files=()) -> Path:
         shutil.copy2(script, src / script.name)
         shutil.copy2(CONTROLLERS_SRC / COMMON, src / COMMON)
         pkg = _stage_package(stage)
-        sys.modules.pop(stem, None)   # a same-named module from an earlier build
+        sys.modules.pop(stem, None)  # a same-named module from an earlier build
         try:
-            out = FmuBuilder.build_FMU(src / script.name, dest=stage / "out",
-                                       project_files=[pkg, src / COMMON, *extra],
-                                       canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+            out = FmuBuilder.build_FMU(
+                src / script.name,
+                dest=stage / "out",
+                project_files=[pkg, src / COMMON, *extra],
+                canGetAndSetFMUstate=True,
+                canSerializeFMUstate=True,
+            )
         except (ImportError, SyntaxError, TypeError, ValueError, AttributeError, NameError) as e:
             raise UserFmuError(f"{script}: pythonfmu could not build it: {type(e).__name__}: {e}") from e
         finally:
             sys.path[:] = saved_path
-            for m in set(sys.modules) - before:   # the staged modules (not wingflap's)
+            for m in set(sys.modules) - before:  # the staged modules (not wingflap's)
                 if m == stem or m == Path(COMMON).stem:
                     sys.modules.pop(m, None)
         if out.stem in reserved:
-            raise UserFmuError(f"{script}: rename the class {out.stem}: the name of a built-in model "
-                               f"({', '.join(sorted(reserved))}); a scenario's fmu = {out.stem!r} means that one")
+            raise UserFmuError(
+                f"{script}: rename the class {out.stem}: the name of a built-in model "
+                f"({', '.join(sorted(reserved))}); a scenario's fmu = {out.stem!r} means that one"
+            )
         try:
             rewrite_model_description(out)
         except ValueError as e:

@@ -13,6 +13,7 @@ flat.
 
 Imports: wingflap.declarations and wingflap.paths only (base layer).
 """
+
 from __future__ import annotations
 
 import re
@@ -50,6 +51,7 @@ def available_models() -> list[str]:
 def fmi_headers_dir() -> Path:
     """Folder with fmpy's copy of the FMI 2.0 and 3.0 headers (fmi2Functions.h, ...)."""
     import fmpy
+
     d = Path(fmpy.__file__).parent / "c-code"
     if not (d / "fmi2Functions.h").is_file():
         raise FileNotFoundError(f"FMI 2.0 headers not found in {d} (fmpy installation?)")
@@ -71,8 +73,10 @@ def source_files(model: str) -> list[Path]:
     require(FMU_SRC, "the models' C sources (fmu_src)")
     folder = FMU_SRC / model
     if not (folder / "model.c").is_file():
-        raise BuildError(f"{model}: no {folder / 'model.c'} (the model's C sources are missing: "
-                         "is this a wingflap checkout or a complete installation?)")
+        raise BuildError(
+            f"{model}: no {folder / 'model.c'} (the model's C sources are missing: "
+            "is this a wingflap checkout or a complete installation?)"
+        )
     files = [p for p in _c_files(FMU_SRC / COMMON) if p.name not in FMI2_EXCLUDED] + _c_files(folder)
     for rel in d.model.get("sources", []):
         p = FMU_SRC / rel
@@ -86,8 +90,10 @@ def source_files(model: str) -> list[Path]:
     if not any(p.name == "fmi2_glue.c" for p in files):
         raise BuildError(f"{model}: the FMI layer {FMU_SRC / COMMON / 'fmi2_glue.c'} is missing")
     if d.model_exchange and _NO_ME_MACRO.search((folder / "model.c").read_text()):
-        raise BuildError(f"{model}: the declaration says model_exchange = true but {folder / 'model.c'} "
-                         "defines WF_NO_MODEL_EXCHANGE (co-simulation only)")
+        raise BuildError(
+            f"{model}: the declaration says model_exchange = true but {folder / 'model.c'} "
+            "defines WF_NO_MODEL_EXCHANGE (co-simulation only)"
+        )
     return files
 
 
@@ -103,6 +109,7 @@ def generator_inputs(model: str) -> list[Path]:
     generators += [here.parent / "fmi" / "platforms.py", here.parent / "declarations.py"]
     files = source_files(model) + [decl.declaration(model).path, decl.UNITS_FILE, *generators]
     from wingflap.fmus import documentation  # the page every FMU carries (issue 16)
+
     files += documentation.inputs(model)
     if uses_plant_layout(model):
         files.append(decl.DECLARATION)

@@ -34,6 +34,7 @@ Public API:
 - ``DEFAULTS`` (the declaration's starts) and ``REALISTIC`` (a flutter-suppression
   servo for this section, docs/models/Actuator.md).
 """
+
 from __future__ import annotations
 
 import math
@@ -45,14 +46,19 @@ from scipy.optimize import brentq
 from wingflap import declarations as decl
 
 FREE, RATE_UP, RATE_DOWN, POS_UP, POS_DOWN = 0, 1, -1, 2, -2
-MODE_NAMES = {FREE: "free", RATE_UP: "rate limit +", RATE_DOWN: "rate limit -",
-              POS_UP: "position limit +", POS_DOWN: "position limit -"}
+MODE_NAMES = {
+    FREE: "free",
+    RATE_UP: "rate limit +",
+    RATE_DOWN: "rate limit -",
+    POS_UP: "position limit +",
+    POS_DOWN: "position limit -",
+}
 
 # A limit counts as hit when the free motion passes it by more than this fraction
 # of the limit (the FMU's SERVO_EVENT_RTOL): roundoff on a limit the state stands
 # on is not an event.
 EVENT_RTOL = 1e-14
-MAX_EVENTS = 64            # per step: a safeguard, the dynamics allow a few
+MAX_EVENTS = 64  # per step: a safeguard, the dynamics allow a few
 
 DEFAULTS = decl.default_parameters("Actuator")
 # A flutter-suppression flap servo for this section (flutter near 33 rad/s):
@@ -60,7 +66,7 @@ DEFAULTS = decl.default_parameters("Actuator")
 # torque-rate limit 1000 N.m/m/s (reasoning and sources: docs/models/Actuator.md).
 REALISTIC = {"omega_n": 2 * math.pi * 25.0, "zeta": 0.7, "u_max": 20.0, "u_dot_max": 1000.0}
 
-_XTOL = 1e-30              # brentq: converge to its relative floor (4 eps)
+_XTOL = 1e-30  # brentq: converge to its relative floor (4 eps)
 
 
 def limit(x: float) -> float:
@@ -75,7 +81,7 @@ def check_parameters(omega_n: float, zeta: float, u_max: float, u_dot_max: float
     if not (math.isfinite(zeta) and zeta > 0):
         raise ValueError(f"parameter zeta = {zeta} must be > 0")
     for name, x in (("u_max", u_max), ("u_dot_max", u_dot_max)):
-        if not (x >= 0):          # nan refused; inf means no limit
+        if not (x >= 0):  # nan refused; inf means no limit
             raise ValueError(f"parameter {name} = {x} must be >= 0 (0 or inf: no limit)")
     if not math.isfinite(omega_n * omega_n):
         raise ValueError(f"omega_n = {omega_n} rad/s is too large (omega_n^2 overflows)")
@@ -86,14 +92,19 @@ def check_parameters(omega_n: float, zeta: float, u_max: float, u_dot_max: float
 class Actuator:
     """The servo's state (u N.m/m, u_dot N.m/m/s, mode) and its exact step."""
 
-    def __init__(self, omega_n: float = DEFAULTS["omega_n"], zeta: float = DEFAULTS["zeta"],
-                 u_max: float = DEFAULTS["u_max"], u_dot_max: float = DEFAULTS["u_dot_max"]):
+    def __init__(
+        self,
+        omega_n: float = DEFAULTS["omega_n"],
+        zeta: float = DEFAULTS["zeta"],
+        u_max: float = DEFAULTS["u_max"],
+        u_dot_max: float = DEFAULTS["u_dot_max"],
+    ):
         check_parameters(omega_n, zeta, u_max, u_dot_max)
         self.wn, self.zeta = float(omega_n), float(zeta)
         self.U, self.R = limit(u_max), limit(u_dot_max)
         self.alpha = self.zeta * self.wn
-        self.A = np.array([[0.0, 1.0], [-self.wn ** 2, -2 * self.alpha]])
-        self.B = np.array([0.0, self.wn ** 2])
+        self.A = np.array([[0.0, 1.0], [-(self.wn**2), -2 * self.alpha]])
+        self.B = np.array([0.0, self.wn**2])
         self.u, self.u_dot, self.mode = 0.0, 0.0, FREE
         self.time = 0.0
         self.events: list = []
@@ -128,8 +139,8 @@ class Actuator:
         if a0 == 0 and j0 == 0:
             return []
         if self.zeta < 1:
-            w = wn * math.sqrt(1 - self.zeta ** 2)
-            phi = math.atan2((j0 + al * a0) / w, a0)     # a ~ cos(w s - phi)
+            w = wn * math.sqrt(1 - self.zeta**2)
+            phi = math.atan2((j0 + al * a0) / w, a0)  # a ~ cos(w s - phi)
             k0 = math.floor((-phi - math.pi / 2) / math.pi)
             out, k = [], k0
             while True:
@@ -141,11 +152,11 @@ class Actuator:
                 k += 1
             return out
         if self.zeta == 1:
-            d = j0 + wn * a0                               # a = (a0 + d s) e^{-wn s}
+            d = j0 + wn * a0  # a = (a0 + d s) e^{-wn s}
             s = -a0 / d if d != 0 else -1.0
             return [s] if 0 < s < L else []
-        r = math.sqrt(self.zeta ** 2 - 1)
-        l1, l2 = -wn / (self.zeta + r), -al - wn * r       # l1 = wn (r - zeta) without cancellation
+        r = math.sqrt(self.zeta**2 - 1)
+        l1, l2 = -wn / (self.zeta + r), -al - wn * r  # l1 = wn (r - zeta) without cancellation
         c1 = (j0 - l2 * a0) / (l1 - l2)
         c2 = a0 - c1
         if c1 == 0 or -c2 / c1 <= 0:
@@ -156,9 +167,9 @@ class Actuator:
     def _free_event(self, z0, c0, c1, L):
         """First limit event of the free motion on [0, L]: (time, new mode) or None."""
         u0, v0 = float(z0[0]), float(z0[1])
-        a0 = self.wn ** 2 * (c0 - u0) - 2 * self.alpha * v0
-        j0 = self.wn ** 2 * (c1 - v0) - 2 * self.alpha * a0
-        at = lambda s: self._free(z0, c0, c1, s)           # noqa: E731
+        a0 = self.wn**2 * (c0 - u0) - 2 * self.alpha * v0
+        j0 = self.wn**2 * (c1 - v0) - 2 * self.alpha * a0
+        at = lambda s: self._free(z0, c0, c1, s)  # noqa: E731
         # parts where u' is monotone (acceleration zeros), then u (rate zeros)
         cuts = [0.0] + self._acc_zeros(a0, j0, L) + [L]
         pts = [(u0, v0)] + [at(s) for s in cuts[1:]]
@@ -170,8 +181,12 @@ class Actuator:
                 parts += [(p, P, r, M), (r, M, q, Q)]
             else:
                 parts.append((p, P, q, Q))
-        limits = [(POS_UP, self.U, lambda z: z[0] - self.U), (POS_DOWN, self.U, lambda z: -z[0] - self.U),
-                  (RATE_UP, self.R, lambda z: z[1] - self.R), (RATE_DOWN, self.R, lambda z: -z[1] - self.R)]
+        limits = [
+            (POS_UP, self.U, lambda z: z[0] - self.U),
+            (POS_DOWN, self.U, lambda z: -z[0] - self.U),
+            (RATE_UP, self.R, lambda z: z[1] - self.R),
+            (RATE_DOWN, self.R, lambda z: -z[1] - self.R),
+        ]
         for p, P, q, Q in parts:
             best = None
             for mode, lim, g in limits:
@@ -191,7 +206,7 @@ class Actuator:
             raise ValueError(f"step h = {h} s must be finite and > 0")
         c0, c1 = float(u_c), float(u_c_dot)
         U, R = self.U, self.R
-        clip = lambda x, lim: min(max(x, -lim), lim)        # noqa: E731
+        clip = lambda x, lim: min(max(x, -lim), lim)  # noqa: E731
         if U == math.inf and R == math.inf:
             self.u, self.u_dot = self._free(np.array([self.u, self.u_dot]), c0, c1, h)
             self.time += h
@@ -215,8 +230,8 @@ class Actuator:
             elif abs(self.mode) == 1:
                 sg = math.copysign(1.0, self.mode)
                 # exit: sg * a_free(s) < 0, linear in s
-                g0 = sg * (self.wn ** 2 * (cs - self.u) - 2 * self.alpha * sg * R)
-                g1 = sg * self.wn ** 2 * (c1 - sg * R)
+                g0 = sg * (self.wn**2 * (cs - self.u) - 2 * self.alpha * sg * R)
+                g1 = sg * self.wn**2 * (c1 - sg * R)
                 s_exit = _linear_exit(g0, g1)
                 s_pos = max((U - sg * self.u) / R, 0.0) if U < math.inf else math.inf
                 if s_pos <= s_exit and s_pos <= L:

@@ -35,6 +35,7 @@ Public API (stable):
 - ``closed_loop_matrix(plant, K) -> A - B_u K`` for a linear state feedback.
 - ``decay_rate(eigs) -> -max Re`` (1/s).
 """
+
 from __future__ import annotations
 
 import math
@@ -63,7 +64,7 @@ def velocity_feedback(h_dot, alpha_dot, g_h: float, g_alpha: float):
     velocity. Sign: with this sign, positive gains (each alone and combined) move
     the bending-torsion flutter pair to the left near V_F (see docs/controllers.md).
     """
-    return -(g_h * h_dot + g_alpha * alpha_dot) + 0.0   # + 0.0: no -0.0
+    return -(g_h * h_dot + g_alpha * alpha_dot) + 0.0  # + 0.0: no -0.0
 
 
 def velocity_feedback_gain(g_h: float, g_alpha: float) -> np.ndarray:
@@ -144,7 +145,7 @@ def paper_weights(q_disp: float, q_vel: float, q_lag: float = 0.0) -> np.ndarray
 def _aero_design_inputs(params, q_disp, q_vel, q_lag, r_u, overrides):
     if not (np.isfinite(r_u) and r_u > 0):
         raise ValueError(f"LQR weight r_u = {r_u} must be finite and > 0")
-    plant = model.state_space(params, **overrides)   # raises ParameterError naming it
+    plant = model.state_space(params, **overrides)  # raises ParameterError naming it
     p = plant.params
     P = model.paper_state_matrix(p)[:, :N_AERO]
     Q10 = paper_weights(q_disp, q_vel, q_lag)
@@ -161,8 +162,14 @@ def _finish(K8, X, Q8, Q10, r_u, P, A8, B8, p, method) -> LQRDesign:
     return LQRDesign(K8, K10, K_state, X, Q8, Q10, float(r_u), P, A8, B8, dict(p), method)
 
 
-def lqr_design(params: Mapping | None = None, q_disp: float = 1.0, q_vel: float = 0.0,
-               q_lag: float = 0.0, r_u: float = 1e-6, **overrides) -> LQRDesign:
+def lqr_design(
+    params: Mapping | None = None,
+    q_disp: float = 1.0,
+    q_vel: float = 0.0,
+    q_lag: float = 0.0,
+    r_u: float = 1e-6,
+    **overrides,
+) -> LQRDesign:
     """Infinite-horizon LQR for the plant at params (+ overrides, e.g. V=...).
 
     Solves A8' X + X A8 - X B8 R^-1 B8' X + Q8 = 0 (scipy solve_continuous_are) on
@@ -184,16 +191,24 @@ def lqr_design(params: Mapping | None = None, q_disp: float = 1.0, q_vel: float 
     return _finish(K8, X, Q8, Q10, r_u, P, A8, B8, p, "care")
 
 
-def lyapunov_design(params: Mapping | None = None, q_disp: float = 1.0, q_vel: float = 0.0,
-                    q_lag: float = 0.0, r_u: float = 1e-6, **overrides) -> LQRDesign:
+def lyapunov_design(
+    params: Mapping | None = None,
+    q_disp: float = 1.0,
+    q_vel: float = 0.0,
+    q_lag: float = 0.0,
+    r_u: float = 1e-6,
+    **overrides,
+) -> LQRDesign:
     """P from A8' P + P A8 = -Q8 (needs A8 stable: below every flutter speed).
 
     K8 = R^-1 B8' P is then only the switching direction of bang-bang control
     (it is not an optimal gain)."""
     plant, p, P, Q10, Q8, A8, B8 = _aero_design_inputs(params, q_disp, q_vel, q_lag, r_u, overrides)
     if np.max(np.linalg.eigvals(A8).real) >= 0:
-        raise ValueError(f"the open-loop plant is not stable at V = {p['V']} m/s: "
-                         "the Lyapunov design needs a stable A (use the Riccati design)")
+        raise ValueError(
+            f"the open-loop plant is not stable at V = {p['V']} m/s: "
+            "the Lyapunov design needs a stable A (use the Riccati design)"
+        )
     try:
         with _numerical_trouble_is_an_error():
             X = scipy.linalg.solve_continuous_lyapunov(A8.T, -Q8)
@@ -227,7 +242,7 @@ def dot(K: tuple, x) -> float:
     A non-finite or overflowing sum gives nan (callers check the result)."""
     try:
         return math.fsum(map(operator.mul, K, x))
-    except (ValueError, OverflowError):   # inf - inf, or partials beyond 1.8e308
+    except (ValueError, OverflowError):  # inf - inf, or partials beyond 1.8e308
         return math.nan
 
 
@@ -296,7 +311,7 @@ def mbb_law(s: float, u_max: float, delta: float, mode: int) -> float:
 # --------------------------------------------------------------- fuzzy control
 
 FLC_SETS = ("NB", "NS", "ZE", "PS", "PB")
-FLC_CENTRES = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])   # triangle peaks; half-width 0.5
+FLC_CENTRES = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])  # triangle peaks; half-width 0.5
 FLC_HALF_WIDTH = 0.5
 # Rule table: row = set of e1, column = set of e2, entry = output set index.
 # The diagonal ("PD") table: output = sat(i + j), i, j in -2..2. Both inputs act in
@@ -332,9 +347,9 @@ def flc_inference(e1, e2, universe: np.ndarray = FLC_UNIVERSE) -> np.ndarray:
     e2 = np.clip(np.asarray(e2, dtype=float), -1, 1)
     shape = np.broadcast(e1, e2).shape
     e1, e2 = np.broadcast_to(e1, shape).ravel(), np.broadcast_to(e2, shape).ravel()
-    mu1 = triangular(e1[:, None], FLC_CENTRES[None, :])          # (n, 5)
+    mu1 = triangular(e1[:, None], FLC_CENTRES[None, :])  # (n, 5)
     mu2 = triangular(e2[:, None], FLC_CENTRES[None, :])
-    w = np.minimum(mu1[:, :, None], mu2[:, None, :])             # (n, 5, 5)
+    w = np.minimum(mu1[:, :, None], mu2[:, None, :])  # (n, 5, 5)
     # strength of each output set: max over the rules that conclude it
     strength = np.zeros((e1.size, len(FLC_SETS)))
     for k in range(len(FLC_SETS)):
@@ -375,8 +390,7 @@ class FuzzyController:
             raise ValueError(f"FLC output scaling sc3 = {self.sc3} must be >= 0")
 
     def __call__(self, y1, y2):
-        return -self.sc3 * flc_inference(self.sc1 * np.asarray(y1, float),
-                                         self.sc2 * np.asarray(y2, float))
+        return -self.sc3 * flc_inference(self.sc1 * np.asarray(y1, float), self.sc2 * np.asarray(y2, float))
 
 
 def flc_command(y1, y2, sc1: float, sc2: float, sc3: float):

@@ -32,6 +32,7 @@ crossing of any mode (at Table 1 that is the weakly unstable flap mode near
 
 All speeds are m/s (SI) unless a name says ft/s; frequencies rad/s.
 """
+
 from __future__ import annotations
 
 import math
@@ -45,10 +46,10 @@ import scipy.special
 from wingflap.declarations import ft_per_s
 from wingflap.physics import model
 
-N_AERO = 8                     # h, alpha, beta, rates, z1, z2 (no Kussner states)
+N_AERO = 8  # h, alpha, beta, rates, z1, z2 (no Kussner states)
 DOF_NAMES = ("plunge", "pitch", "flap")
 BENDING_TORSION = "bending-torsion"
-XTOL_M_S = 1e-5                # brentq tolerance on V (m/s) = 3.3e-5 ft/s << 0.01 ft/s
+XTOL_M_S = 1e-5  # brentq tolerance on V (m/s) = 3.3e-5 ft/s << 0.01 ft/s
 
 
 class FlutterError(ValueError):
@@ -63,8 +64,8 @@ class Crossing:
     speed_m_s: float
     speed_ft_s: float
     frequency_rad_s: float
-    direction: str             # "onset" (becomes unstable) or "recovery" (becomes stable)
-    method: str                # "eigen" or "pk"
+    direction: str  # "onset" (becomes unstable) or "recovery" (becomes stable)
+    method: str  # "eigen" or "pk"
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -81,6 +82,7 @@ class Sweep:
 
 
 # ------------------------------------------------------------------ helpers
+
 
 def _checked(params: Mapping | None) -> dict:
     p = model.parameters(params)
@@ -128,7 +130,7 @@ def _label(vectors: np.ndarray, roots: np.ndarray, M_s: np.ndarray) -> list:
     # Conjugate pairs share a label; distinct modes with the same dominant DOF
     # (possible for strongly coupled sections) get a suffix.
     seen: dict = {}
-    order = np.argsort(-roots.imag)            # upper half plane first
+    order = np.argsort(-roots.imag)  # upper half plane first
     out = list(labels)
     for i in order:
         if roots[i].imag < -1e-9 * max(1.0, abs(roots[i])) or labels[i].startswith("lag"):
@@ -137,7 +139,7 @@ def _label(vectors: np.ndarray, roots: np.ndarray, M_s: np.ndarray) -> list:
         seen[labels[i]] = n
         if n > 1:
             out[i] = f"{labels[i]}-{n}"
-    for i in order:                              # lower-half partners take the upper label
+    for i in order:  # lower-half partners take the upper label
         if roots[i].imag < -1e-9 * max(1.0, abs(roots[i])):
             j = int(np.argmin(np.abs(roots - np.conj(roots[i]))))
             out[i] = out[j]
@@ -216,8 +218,16 @@ def _crossings_of(sweep: Sweep, refine, only=None) -> list:
             root = f(Vc)
             # a real (lag) root through zero is a static divergence, not a flutter mode
             name = "divergence" if label.startswith("lag") else label
-            out.append(Crossing(name, float(Vc), float(ft_per_s(Vc)), float(abs(root.imag)),
-                                "onset" if re[j, i] < 0 else "recovery", sweep.method))
+            out.append(
+                Crossing(
+                    name,
+                    float(Vc),
+                    float(ft_per_s(Vc)),
+                    float(abs(root.imag)),
+                    "onset" if re[j, i] < 0 else "recovery",
+                    sweep.method,
+                )
+            )
     # a mode whose pair coalesced on the real axis appears twice; keep one of each
     unique = {}
     for c in out:
@@ -232,9 +242,11 @@ def _upper(roots: np.ndarray, labels: list) -> list:
 
 # ---------------------------------------------------------------- eigen method
 
+
 def _eigen_roots(p):
     def roots_at(V, guess):
         return np.linalg.eigvals(state_matrix(p, V))
+
     return roots_at
 
 
@@ -247,8 +259,7 @@ def _speed_grid(p, vmin, vmax, n):
     return np.linspace(lo, hi, n)
 
 
-def eigen_sweep(params: Mapping | None = None, vmin=None, vmax=None, n: int = 60,
-                stop=None) -> Sweep:
+def eigen_sweep(params: Mapping | None = None, vmin=None, vmax=None, n: int = 60, stop=None) -> Sweep:
     """Track the 8 eigenvalues of the time-domain model over V in [vmin, vmax] (m/s)."""
     p = _checked(params)
     grid = _speed_grid(p, vmin, vmax, n)
@@ -266,7 +277,9 @@ def _eigen_refiner(p):
             guess = ra + (rb - ra) * (V - Va) / (Vb - Va)
             w = np.linalg.eigvals(state_matrix(p, V))
             return w[int(np.argmin(np.abs(w - guess)))]
+
         return f
+
     return refine
 
 
@@ -278,6 +291,7 @@ def eigen_crossings(params: Mapping | None = None, vmin=None, vmax=None, n: int 
 
 
 # ------------------------------------------------------------------ p-k method
+
 
 def theodorsen(k):
     """Theodorsen's function C(k) = H1(k) / (H1(k) + i H0(k)), H = Hankel 2nd kind.
@@ -296,8 +310,9 @@ def jones_fit(k, p: Mapping):
     """The model's two-term Wagner fit in the frequency domain (for cross-checks):
     C(k) = 1 - A1 i k / (i k + b1) - A2 i k / (i k + b2)."""
     ik = 1j * np.asarray(k, dtype=float)
-    return (1 - p["wagner_alpha_1"] * ik / (ik + p["wagner_beta_1"])
-            - p["wagner_alpha_2"] * ik / (ik + p["wagner_beta_2"]))
+    return (
+        1 - p["wagner_alpha_1"] * ik / (ik + p["wagner_beta_1"]) - p["wagner_alpha_2"] * ik / (ik + p["wagner_beta_2"])
+    )
 
 
 def flutter_matrices(params: Mapping, V: float, Ck: complex):
@@ -316,8 +331,9 @@ def _pk_all_roots(params, V, Ck):
     return np.linalg.eigvals(A)
 
 
-def pk_root(params: Mapping, V: float, guess: complex, C=theodorsen,
-            tol: float = 1e-12, max_iter: int = 200) -> complex:
+def pk_root(
+    params: Mapping, V: float, guess: complex, C=theodorsen, tol: float = 1e-12, max_iter: int = 200
+) -> complex:
     """The p-k root p (1/s, Im p > 0) near ``guess`` at speed V (m/s).
 
     Fixed point: k = Im(p) b / V, solve the quadratic eigenproblem with C(k),
@@ -344,8 +360,7 @@ def pk_root(params: Mapping, V: float, guess: complex, C=theodorsen,
     raise FlutterError(f"p-k iteration did not converge at V = {V} m/s (last p = {p_})")
 
 
-def pk_sweep(params: Mapping | None = None, vmin=None, vmax=None, n: int = 60,
-             C=theodorsen) -> Sweep:
+def pk_sweep(params: Mapping | None = None, vmin=None, vmax=None, n: int = 60, C=theodorsen) -> Sweep:
     """Track the oscillatory modes' p-k roots over V (m/s). Labels as the eigen method's."""
     p = _checked(params)
     grid = _speed_grid(p, vmin, vmax, n)
@@ -366,20 +381,20 @@ def _pk_refiner(p, C):
     def refine(i, Va, Vb, ra, rb):
         def f(V):
             return pk_root(p, V, ra + (rb - ra) * (V - Va) / (Vb - Va), C)
+
         return f
+
     return refine
 
 
-def pk_crossings(params: Mapping | None = None, vmin=None, vmax=None, n: int = 60,
-                 C=theodorsen) -> list:
+def pk_crossings(params: Mapping | None = None, vmin=None, vmax=None, n: int = 60, C=theodorsen) -> list:
     """Every g = 0 crossing of the p-k method (exact Theodorsen by default)."""
     p = _checked(params)
     sweep = pk_sweep(p, vmin, vmax, n, C)
     return _crossings_of(sweep, _pk_refiner(p, C))
 
 
-def crossings(params: Mapping | None = None, method: str = "eigen", vmin=None, vmax=None,
-              n: int = 60) -> list:
+def crossings(params: Mapping | None = None, method: str = "eigen", vmin=None, vmax=None, n: int = 60) -> list:
     """Every crossing, for method "eigen", "pk" or "both" (eigen first)."""
     if method == "eigen":
         return eigen_crossings(params, vmin, vmax, n)
@@ -400,8 +415,14 @@ def _wanted(label: str, mode: str | None) -> bool:
     return label == mode
 
 
-def flutter_speed(params: Mapping | None = None, method: str = "eigen",
-                  mode: str | None = BENDING_TORSION, vmin=None, vmax=None, n: int = 40) -> float:
+def flutter_speed(
+    params: Mapping | None = None,
+    method: str = "eigen",
+    mode: str | None = BENDING_TORSION,
+    vmin=None,
+    vmax=None,
+    n: int = 40,
+) -> float:
     """The flutter speed (m/s), to better than 0.01 ft/s.
 
     ``mode="bending-torsion"`` (default): the lowest ONSET crossing (Re p from
@@ -415,8 +436,7 @@ def flutter_speed(params: Mapping | None = None, method: str = "eigen",
     """
     p = _checked(params)
     if method == "pk":
-        found = [c for c in pk_crossings(p, vmin, vmax, n)
-                 if c.direction == "onset" and _wanted(c.mode, mode)]
+        found = [c for c in pk_crossings(p, vmin, vmax, n) if c.direction == "onset" and _wanted(c.mode, mode)]
     elif method == "eigen":
         # The sweep stops at the first grid interval in which a wanted mode goes
         # unstable; labels need the first point only.
@@ -436,12 +456,10 @@ def flutter_speed(params: Mapping | None = None, method: str = "eigen",
 
         V, R = _track(roots_at_ordered, grid, stop=stop)
         sweep = Sweep(V, R, labels, "eigen")
-        found = [c for c in _crossings_of(sweep, _eigen_refiner(p), only=wanted)
-                 if c.direction == "onset"]
+        found = [c for c in _crossings_of(sweep, _eigen_refiner(p), only=wanted) if c.direction == "onset"]
     else:
         raise ValueError(f"unknown flutter method {method!r}: use 'eigen' or 'pk'")
     if not found:
         lo, hi = _speed_grid(p, vmin, vmax, 2)
-        raise FlutterError(f"no {mode or 'any-mode'} flutter onset ({method}) between "
-                           f"{lo:.4g} and {hi:.4g} m/s")
+        raise FlutterError(f"no {mode or 'any-mode'} flutter onset ({method}) between {lo:.4g} and {hi:.4g} m/s")
     return min(found, key=lambda c: c.speed_m_s).speed_m_s

@@ -4,6 +4,7 @@ Eigen (time-domain model, Jones' fit) solid, p-k (exact C(k)) dashed, one colour
 mode; speeds in ft/s with m/s on the top axis, Im p in rad/s. The numbers come from
 :mod:`wingflap.physics.flutter`; this module only draws them.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -15,14 +16,23 @@ from wingflap.physics.flutter import _checked, _upper, crossings, eigen_sweep, p
 from wingflap.results.files import atomic_path
 
 
-def plot(params: Mapping | None = None, path="flutter.png", methods=("eigen", "pk"),
-         vmin=None, vmax=None, n: int = 80, marks: Mapping | None = None, dpi: int = 120) -> str:
+def plot(
+    params: Mapping | None = None,
+    path="flutter.png",
+    methods=("eigen", "pk"),
+    vmin=None,
+    vmax=None,
+    n: int = 80,
+    marks: Mapping | None = None,
+    dpi: int = 120,
+) -> str:
     """Write a V-g, V-omega and root-locus figure (PNG) and return its path.
 
     Eigen solid, p-k dashed, one colour per mode; ``marks`` {label: speed in ft/s}
     draws vertical reference lines (e.g. the paper's claimed V_F).
     """
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -42,8 +52,12 @@ def plot(params: Mapping | None = None, path="flutter.png", methods=("eigen", "p
             with np.errstate(divide="ignore", invalid="ignore"):
                 g = r.real / np.abs(r.imag)
             g[(np.abs(r.imag) < 0.5) | (np.abs(g) > 2)] = np.nan
-            kw = dict(ls=styles[method], lw=1.2, color=colours.get(sw.labels[i].split("-")[0]),
-                      label=f"{sw.labels[i]} ({method})")
+            kw = dict(
+                ls=styles[method],
+                lw=1.2,
+                color=colours.get(sw.labels[i].split("-")[0]),
+                label=f"{sw.labels[i]} ({method})",
+            )
             ax_g.plot(Vft, g, **kw)
             ax_w.plot(Vft, np.abs(r.imag), **kw)
             ax_rl.plot(r.real, r.imag, **kw)
@@ -56,8 +70,14 @@ def plot(params: Mapping | None = None, path="flutter.png", methods=("eigen", "p
             marker = "o" if method == "eigen" else "s"
             for ax, y in ((ax_g, 0.0), (ax_w, c.frequency_rad_s)):
                 ax.plot([c.speed_ft_s], [y], marker, ms=5, mfc="none", color=colour)
-                ax.annotate(str(k), (c.speed_ft_s, y), xytext=(2, 3 + 7 * (method == "pk")),
-                            textcoords="offset points", fontsize=7, color=colour)
+                ax.annotate(
+                    str(k),
+                    (c.speed_ft_s, y),
+                    xytext=(2, 3 + 7 * (method == "pk")),
+                    textcoords="offset points",
+                    fontsize=7,
+                    color=colour,
+                )
     for label, v_ft_s in (marks or {}).items():
         for ax in (ax_g, ax_w):
             ax.axvline(v_ft_s, color="grey", ls=":", lw=1)
@@ -66,7 +86,7 @@ def plot(params: Mapping | None = None, path="flutter.png", methods=("eigen", "p
     ax_g.set(xlabel="V [ft/s]", ylabel="g = Re p / |Im p| [1]", title="V-g (crossings marked)")
     ax_w.set(xlabel="V [ft/s]", ylabel="frequency |Im p| [rad/s]", title="V-omega")
     ft = us_units()["ft"]
-    for ax in (ax_g, ax_w):   # the same speeds in SI on top
+    for ax in (ax_g, ax_w):  # the same speeds in SI on top
         top = ax.secondary_xaxis("top", functions=(lambda v: v * ft, lambda v: v / ft))
         top.set_xlabel("V [m/s]", fontsize=8)
     ax_rl.axvline(0, color="k", lw=0.5)
@@ -76,14 +96,16 @@ def plot(params: Mapping | None = None, path="flutter.png", methods=("eigen", "p
     handles, labels_ = ax_g.get_legend_handles_labels()
     fig.tight_layout()
     fig.legend(handles, labels_, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 0.95))
-    table = "\n".join(f"{k}  {c.mode} {c.direction} ({c.method}): {c.speed_ft_s:.1f} ft/s = "
-                       f"{c.speed_m_s:.2f} m/s, {c.frequency_rad_s:.1f} rad/s"
-                       for k, c in enumerate(listed, 1)) or "no crossing in the speed range"
-    fig.text(1.0, 0.45, "crossings of Re p = 0 (o eigen, [] p-k):\n" + table, fontsize=7, va="top",
-             family="monospace")
+    table = (
+        "\n".join(
+            f"{k}  {c.mode} {c.direction} ({c.method}): {c.speed_ft_s:.1f} ft/s = "
+            f"{c.speed_m_s:.2f} m/s, {c.frequency_rad_s:.1f} rad/s"
+            for k, c in enumerate(listed, 1)
+        )
+        or "no crossing in the speed range"
+    )
+    fig.text(1.0, 0.45, "crossings of Re p = 0 (o eigen, [] p-k):\n" + table, fontsize=7, va="top", family="monospace")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png", bbox_inches="tight")
     plt.close(fig)
     return str(path)
-
-

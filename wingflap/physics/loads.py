@@ -30,6 +30,7 @@ Public API (stable):
   to ``load`` bit for bit (same operations in the same order; tested). The
   Disturbance FMU evaluates this once per communication point.
 """
+
 from __future__ import annotations
 
 import math
@@ -41,9 +42,13 @@ KIND_PULSE = 1
 KIND_STEP = 2
 KIND_SHARP_GUST = 3
 KIND_GRADED_GUST = 4
-KINDS = {KIND_NONE: "none", KIND_PULSE: "pulse (blast r=1, N-wave 1<r<=2)",
-         KIND_STEP: "step pulse", KIND_SHARP_GUST: "sharp-edged gust",
-         KIND_GRADED_GUST: "graded (1-cos) gust"}
+KINDS = {
+    KIND_NONE: "none",
+    KIND_PULSE: "pulse (blast r=1, N-wave 1<r<=2)",
+    KIND_STEP: "step pulse",
+    KIND_SHARP_GUST: "sharp-edged gust",
+    KIND_GRADED_GUST: "graded (1-cos) gust",
+}
 
 
 # Time resolution of the jumps (s): a time within TIME_TOL of a breakpoint counts as
@@ -80,7 +85,7 @@ def pulse(t, P_m: float, t_p: float, r: float, t_0: float = 0.0):
     at tau = 0 from 0 to P_m. Right-continuous."""
     check_pulse(P_m, t_p, r)
     tau = np.asarray(t, dtype=float) - t_0
-    return P_m * (1.0 - tau / t_p) * _window(tau, r * t_p) + 0.0   # + 0.0: no -0.0
+    return P_m * (1.0 - tau / t_p) * _window(tau, r * t_p) + 0.0  # + 0.0: no -0.0
 
 
 def pulse_rate(t, P_m: float, t_p: float, r: float, t_0: float = 0.0):
@@ -135,8 +140,17 @@ def graded_gust_rate(t, w_0: float, t_g: float, t_0: float = 0.0):
     return (np.pi * w_0 / t_g) * np.sin(2 * np.pi * tau / t_g) * _window(tau, t_g) + 0.0
 
 
-def load(kind: int, t, P_m: float = 0.0, t_p: float = 1.0, r: float = 1.0,
-         w_0: float = 0.0, L_g: float = 1.0, V: float = 1.0, t_0: float = 0.0):
+def load(
+    kind: int,
+    t,
+    P_m: float = 0.0,
+    t_p: float = 1.0,
+    r: float = 1.0,
+    w_0: float = 0.0,
+    L_g: float = 1.0,
+    V: float = 1.0,
+    t_0: float = 0.0,
+):
     """(f_b, f_b_dot, w_G, w_G_dot) at time(s) t for the load ``kind`` (see KINDS).
 
     Units: P_m N/m, t_p s, r -, w_0 m/s, L_g m, V m/s, t_0 s. Loads not selected
@@ -160,14 +174,30 @@ def load(kind: int, t, P_m: float = 0.0, t_p: float = 1.0, r: float = 1.0,
     raise ValueError(f"disturbance kind = {kind} is not one of {sorted(KINDS)} ({KINDS})")
 
 
-def check_load(kind: int, P_m: float = 0.0, t_p: float = 1.0, r: float = 1.0,
-               w_0: float = 0.0, L_g: float = 1.0, V: float = 1.0, t_0: float = 0.0) -> None:
+def check_load(
+    kind: int,
+    P_m: float = 0.0,
+    t_p: float = 1.0,
+    r: float = 1.0,
+    w_0: float = 0.0,
+    L_g: float = 1.0,
+    V: float = 1.0,
+    t_0: float = 0.0,
+) -> None:
     """The checks of ``load`` (ValueError naming the bad parameter), without a time."""
     load(kind, 0.0, P_m=P_m, t_p=t_p, r=r, w_0=w_0, L_g=L_g, V=V, t_0=t_0)
 
 
-def load_function(kind: int, P_m: float = 0.0, t_p: float = 1.0, r: float = 1.0,
-                  w_0: float = 0.0, L_g: float = 1.0, V: float = 1.0, t_0: float = 0.0):
+def load_function(
+    kind: int,
+    P_m: float = 0.0,
+    t_p: float = 1.0,
+    r: float = 1.0,
+    w_0: float = 0.0,
+    L_g: float = 1.0,
+    V: float = 1.0,
+    t_0: float = 0.0,
+):
     """f(t) -> (f_b, f_b_dot, w_G, w_G_dot) (Python floats) for one time t (s).
 
     Parameters as for ``load``, checked here once. Each branch repeats the
@@ -189,6 +219,7 @@ def load_function(kind: int, P_m: float = 0.0, t_p: float = 1.0, r: float = 1.0,
             if lo <= tau < hi:
                 return (P_m * (1.0 - tau / t_p) + 0.0, rate, 0.0, 0.0)
             return zero
+
         return pulse_at
     if kind == KIND_STEP:
         return lambda t: (P_m * 1.0, 0.0, 0.0, 0.0) if t - t_0 >= lo else (P_m * 0.0, 0.0, 0.0, 0.0)
@@ -204,4 +235,5 @@ def load_function(kind: int, P_m: float = 0.0, t_p: float = 1.0, r: float = 1.0,
             arg = omega * tau / t_g
             return (0.0, 0.0, amp * (1.0 - math.cos(arg)) + 0.0, slope * math.sin(arg) + 0.0)
         return zero
+
     return graded_at

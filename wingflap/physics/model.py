@@ -14,6 +14,7 @@ State vector (10): h, alpha, beta, h_dot, alpha_dot, beta_dot, z1, z2, g1, g2
 Inputs (3): u (N.m/m), w_G (m/s), f_b (N/m) -- the declaration's order.
 Outputs: the declaration's order (h ... beta_dot, x[1]..x[10], L, M, T).
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -53,6 +54,7 @@ def parameters(params: Mapping | None = None, **overrides) -> dict:
 
 # ----------------------------------------------------------------- aerodynamics
 
+
 def theodorsen_constants(c_T: float, a: float) -> dict:
     """Theodorsen's T-functions (NACA Report 496) for hinge c_T and elastic axis a,
     both in semichords from mid-chord (dimensionless)."""
@@ -61,8 +63,7 @@ def theodorsen_constants(c_T: float, a: float) -> dict:
     phi = np.arccos(np.clip(c, -1.0, 1.0))
     T = {}
     T[1] = -s * (2 + c * c) / 3 + c * phi
-    T[3] = (-(1 / 8 + c * c) * phi**2 + c * s * phi * (7 + 2 * c * c) / 4
-            - (1 - c * c) * (5 * c * c + 4) / 8)
+    T[3] = -(1 / 8 + c * c) * phi**2 + c * s * phi * (7 + 2 * c * c) / 4 - (1 - c * c) * (5 * c * c + 4) / 8
     T[4] = -phi + c * s
     T[5] = -(1 - c * c) - phi**2 + 2 * c * s * phi
     T[7] = -(1 / 8 + c * c) * phi + c * s * (7 + 2 * c * c) / 8
@@ -79,19 +80,26 @@ def wagner(s, p: Mapping | None = None):
     """Wagner's function, the two-term fit Phi(s) (s = V t / b, semichords)."""
     p = parameters(p)
     s = np.asarray(s, dtype=float)
-    return (1 - p["wagner_alpha_1"] * np.exp(-p["wagner_beta_1"] * s)
-            - p["wagner_alpha_2"] * np.exp(-p["wagner_beta_2"] * s))
+    return (
+        1
+        - p["wagner_alpha_1"] * np.exp(-p["wagner_beta_1"] * s)
+        - p["wagner_alpha_2"] * np.exp(-p["wagner_beta_2"] * s)
+    )
 
 
 def kussner(s, p: Mapping | None = None):
     """Kussner's function, the two-term fit psi(s) (s = V t / b, semichords)."""
     p = parameters(p)
     s = np.asarray(s, dtype=float)
-    return (1 - p["kussner_alpha_1"] * np.exp(-p["kussner_beta_1"] * s)
-            - p["kussner_alpha_2"] * np.exp(-p["kussner_beta_2"] * s))
+    return (
+        1
+        - p["kussner_alpha_1"] * np.exp(-p["kussner_beta_1"] * s)
+        - p["kussner_alpha_2"] * np.exp(-p["kussner_beta_2"] * s)
+    )
 
 
 # ------------------------------------------------------------------ validation
+
 
 def check_parameters(p: Mapping) -> None:
     """Raise ParameterError naming the first non-physical parameter.
@@ -103,13 +111,14 @@ def check_parameters(p: Mapping) -> None:
         x = p[v.name]
         if not np.isfinite(x):
             raise ParameterError(f"parameter {v.name} = {x} is not finite")
-        if v.check == "custom":          # the hinge: x_EA + c on the chord
+        if v.check == "custom":  # the hinge: x_EA + c on the chord
             c_T = p["x_EA"] + x
             if not -1 < c_T <= 1:
                 raise ParameterError(
                     f"parameter c = {x} puts the hinge at x_EA + c = {c_T} semichords "
-                    "from mid-chord; it must lie on the chord, in (-1, 1]")
-        elif not v.rule.holds(x):        # positive, nonnegative, interval, choices
+                    "from mid-chord; it must lie on the chord, in (-1, 1]"
+                )
+        elif not v.rule.holds(x):  # positive, nonnegative, interval, choices
             raise ParameterError(f"parameter {v.name} = {x} {v.rule.requirement()}")
     b = p["b"]
     Ms = structural_mass(p)
@@ -122,10 +131,12 @@ def check_parameters(p: Mapping) -> None:
             "the structural mass matrix [m S_alpha S_beta; S_alpha I_alpha I_beta+b c S_beta; "
             "S_beta I_beta+b c S_beta I_beta] is not positive definite "
             f"(m={p['m']}, S_alpha={p['S_alpha']}, S_beta={p['S_beta']}, "
-            f"I_alpha={p['I_alpha']}, I_beta={p['I_beta']}, b={b}, c={p['c']})") from None
+            f"I_alpha={p['I_alpha']}, I_beta={p['I_beta']}, b={b}, c={p['c']})"
+        ) from None
 
 
 # ------------------------------------------------------------------- matrices
+
 
 def structural_mass(p: Mapping) -> np.ndarray:
     """Structural mass matrix for q = (h, alpha, beta), paper Eq. (3) in physical coordinates."""
@@ -166,22 +177,31 @@ def section_matrices(p: Mapping) -> SectionMatrices:
     ca = c_T - a
     M_s = structural_mass(p)
     K_s = np.diag([p["K_h"], p["K_alpha"], p["K_beta"]])
-    C_s = np.diag([2 * p["zeta_h"] * np.sqrt(p["K_h"] * p["m"]),
-                   2 * p["zeta_alpha"] * np.sqrt(p["K_alpha"] * p["I_alpha"]),
-                   2 * p["zeta_beta"] * np.sqrt(p["K_beta"] * p["I_beta"])])
+    C_s = np.diag(
+        [
+            2 * p["zeta_h"] * np.sqrt(p["K_h"] * p["m"]),
+            2 * p["zeta_alpha"] * np.sqrt(p["K_alpha"] * p["I_alpha"]),
+            2 * p["zeta_beta"] * np.sqrt(p["K_beta"] * p["I_beta"]),
+        ]
+    )
     r = rho * b * b
-    M_nc = r * np.array([
-        [pi, -pi * b * a, -T[1] * b],
-        [-pi * a * b, pi * b * b * (1 / 8 + a * a), -(T[7] + ca * T[1]) * b * b],
-        [-T[1] * b, 2 * T[13] * b * b, -T[3] * b * b / pi]])
-    C_nc = r * np.array([
-        [0.0, pi * V, -V * T[4]],
-        [0.0, pi * (0.5 - a) * V * b, (T[1] - T[8] - ca * T[4] + T[11] / 2) * V * b],
-        [0.0, (-2 * T[9] - T[1] + T[4] * (a - 0.5)) * V * b, -T[4] * T[11] * V * b / (2 * pi)]])
-    K_nc = r * np.array([
-        [0.0, 0.0, 0.0],
-        [0.0, 0.0, (T[4] + T[10]) * V * V],
-        [0.0, 0.0, (T[5] - T[4] * T[10]) * V * V / pi]])
+    M_nc = r * np.array(
+        [
+            [pi, -pi * b * a, -T[1] * b],
+            [-pi * a * b, pi * b * b * (1 / 8 + a * a), -(T[7] + ca * T[1]) * b * b],
+            [-T[1] * b, 2 * T[13] * b * b, -T[3] * b * b / pi],
+        ]
+    )
+    C_nc = r * np.array(
+        [
+            [0.0, pi * V, -V * T[4]],
+            [0.0, pi * (0.5 - a) * V * b, (T[1] - T[8] - ca * T[4] + T[11] / 2) * V * b],
+            [0.0, (-2 * T[9] - T[1] + T[4] * (a - 0.5)) * V * b, -T[4] * T[11] * V * b / (2 * pi)],
+        ]
+    )
+    K_nc = r * np.array(
+        [[0.0, 0.0, 0.0], [0.0, 0.0, (T[4] + T[10]) * V * V], [0.0, 0.0, (T[5] - T[4] * T[10]) * V * V / pi]]
+    )
     w_c = np.array([-2 * pi * rho * V * b, 2 * pi * rho * V * b * b * (a + 0.5), -rho * V * b * b * T[12]])
     c_q = np.array([0.0, V, V * T[10] / pi])
     c_qd = np.array([1.0, b * (0.5 - a), b * T[11] / (2 * pi)])
@@ -228,8 +248,10 @@ def state_space(params: Mapping | None = None, check: bool = True, **overrides) 
         plant = _state_space(p)
     if not all(np.all(np.isfinite(m)) for m in (plant.A, plant.B, plant.C, plant.D, plant.x0)):
         changed = ", ".join(f"{k}={v!r}" for k, v in p.items() if v != default_parameters()[k]) or "none"
-        raise ParameterError("the parameters give a state space that is not finite (overflow); "
-                             f"parameters away from their defaults: {changed}")
+        raise ParameterError(
+            "the parameters give a state space that is not finite (overflow); "
+            f"parameters away from their defaults: {changed}"
+        )
     return plant
 
 
@@ -240,8 +262,8 @@ def _state_space(p: dict) -> Plant:
     b1, b2 = p["wagner_beta_1"] * V / b, p["wagner_beta_2"] * V / b
     G1, G2 = p["kussner_alpha_1"], p["kussner_alpha_2"]
     g1, g2 = p["kussner_beta_1"] * V / b, p["kussner_beta_2"] * V / b
-    phi0 = 1 - A1 - A2          # Phi(0): the immediate share of a change of Q
-    psi0 = 1 - G1 - G2          # psi(0): zero for the paper's Kussner fit
+    phi0 = 1 - A1 - A2  # Phi(0): the immediate share of a change of Q
+    psi0 = 1 - G1 - G2  # psi(0): zero for the paper's Kussner fit
 
     M = s.M_s + s.M_nc
     # Generalised force = F_x @ x + F_w @ w  (rows h, alpha, beta)
@@ -288,7 +310,7 @@ def _state_space(p: dict) -> Plant:
     F_aero_x[:, 3:6] += s.C_s
     F_aero_x -= s.M_nc @ acc_x
     F_aero_w = psi0 * np.outer(s.w_c, [0, 1, 0]) - s.M_nc @ acc_w
-    for k, n in enumerate(("L", "M", "T")):   # paper's Eq. (1): forces -L, -M, -T
+    for k, n in enumerate(("L", "M", "T")):  # paper's Eq. (1): forces -L, -M, -T
         C[row[n]] = -F_aero_x[k]
         D[row[n]] = -F_aero_w[k]
     return Plant(A, B, C, D, p, initial_state(p, s))
@@ -332,6 +354,7 @@ def initial_state(p: Mapping, s: SectionMatrices | None = None) -> np.ndarray:
 
 # ------------------------------------------------------------- time stepping
 
+
 def discretize(A: np.ndarray, B: np.ndarray, dt: float):
     """Exact discretisation over a step dt (s) with first-order-hold inputs.
 
@@ -342,10 +365,10 @@ def discretize(A: np.ndarray, B: np.ndarray, dt: float):
     n, m = B.shape
     E = np.zeros((n + 2 * m, n + 2 * m))
     E[:n, :n] = A
-    E[:n, n:n + m] = B
-    E[n:n + m, n + m:] = np.eye(m)
+    E[:n, n : n + m] = B
+    E[n : n + m, n + m :] = np.eye(m)
     F = scipy.linalg.expm(E * dt)
-    return F[:n, :n], F[:n, n:n + m], F[:n, n + m:]
+    return F[:n, :n], F[:n, n : n + m], F[:n, n + m :]
 
 
 def simulate(plant: Plant, dt, inputs, input_derivatives=None, x0=None):

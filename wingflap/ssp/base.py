@@ -1,4 +1,5 @@
 """What every module of wingflap.ssp shares: the SSP 1.0 namespaces, the errors, the SSD reader."""
+
 from __future__ import annotations
 
 import zipfile

@@ -7,6 +7,7 @@ transfer), like libcosim's; it ignores osp:StepSizeHint (every component steps a
 the base step), so a multi-rate archive runs single-rate there. Variables are
 addressed ``instance::variable``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -22,9 +23,10 @@ if TYPE_CHECKING:
 def _ecos():
     try:
         import ecospy
-    except (ImportError, OSError) as e:     # OSError: libecosc.so cannot load (libtbb12 missing)
-        raise SspError(f"ecos is not usable here (pip install ecospy; its library needs Debian's "
-                       f"libtbb12): {e}") from None
+    except (ImportError, OSError) as e:  # OSError: libecosc.so cannot load (libtbb12 missing)
+        raise SspError(
+            f"ecos is not usable here (pip install ecospy; its library needs Debian's libtbb12): {e}"
+        ) from None
     return ecospy
 
 
@@ -44,17 +46,17 @@ def load_ecos(path: Path, step: float, parameter_set: str | None = None):
     ecospy.EcosLib.set_log_level("err")
     try:
         sim = ecospy.EcosSimulation(ssp_path=str(path.resolve()), step_size=float(step))
-    except Exception as e:      # ecospy raises a bare Exception with the library's message
+    except Exception as e:  # ecospy raises a bare Exception with the library's message
         raise SspError(f"ecos could not load {path}: {e}") from None
     from wingflap.ssp.ssd import default_experiment
+
     if not sim.init(default_experiment(path)[0], name):
         sim.free()
         raise SspError(f"ecos could not initialise {path}: {ecospy.EcosLib.get_last_error()}")
     return sim
 
 
-def run_ssp_ecos(path: Path, step: float, stop: float, outputs,
-                 parameter_set: str | None = None) -> np.ndarray:
+def run_ssp_ecos(path: Path, step: float, stop: float, outputs, parameter_set: str | None = None) -> np.ndarray:
     """Run an SSP in ecos's fixed-step (Jacobi) master from its start to ``stop``.
 
     Same arguments and result as wingflap.ssp.libcosim.run_ssp_libcosim: an array

@@ -30,6 +30,7 @@ What SSP cannot carry, and what the export does about it (``notes``: printed by
   export refuses it (SspError) unless asked to drop it (``drop_delays=True``,
   ``--drop-delays``), which a note then records.
 """
+
 from __future__ import annotations
 
 import os
@@ -59,6 +60,7 @@ from wingflap.ssp.ssd import (  # noqa: F401
 
 # ------------------------------------------------------------- scenarios
 
+
 class VariantChoiceError(SspError):
     """A scenario with several runs and no (or no such) --variant: a usage error."""
 
@@ -70,8 +72,9 @@ def pick_variant(scenario, variant=None):
         if len(runs) == 1:
             return runs[0]
         labels = "; ".join(f"[{i}] {r.label!r}" for i, r in enumerate(runs))
-        raise VariantChoiceError(f"{scenario.file}: {len(runs)} runs (cases x sweep); choose one with "
-                       f"--variant LABEL or INDEX: {labels}")
+        raise VariantChoiceError(
+            f"{scenario.file}: {len(runs)} runs (cases x sweep); choose one with --variant LABEL or INDEX: {labels}"
+        )
     if isinstance(variant, int) or (isinstance(variant, str) and variant.isdigit()):
         i = int(variant)
         if not 0 <= i < len(runs):
@@ -81,9 +84,11 @@ def pick_variant(scenario, variant=None):
         if r.label == variant:
             return r
     import difflib
+
     near = difflib.get_close_matches(variant, [r.label for r in runs], n=3, cutoff=0.3)
-    raise VariantChoiceError(f"{scenario.file}: no run labelled {variant!r}"
-                   + (f"; closest: {', '.join(map(repr, near))}" if near else ""))
+    raise VariantChoiceError(
+        f"{scenario.file}: no run labelled {variant!r}" + (f"; closest: {', '.join(map(repr, near))}" if near else "")
+    )
 
 
 def system_from_scenario(scenario, variant=None, drop_delays: bool = False) -> tuple:
@@ -100,53 +105,74 @@ def system_from_scenario(scenario, variant=None, drop_delays: bool = False) -> t
     sc = pick_variant(scenario, variant)
     fmi3 = [k for k, i in sc.fmus.items() if i.model.is_fmi3]
     if fmi3:
-        raise SspError(f"{sc.file}: {', '.join(fmi3)} {'is an FMI 3.0 FMU' if len(fmi3) == 1 else 'are FMI 3.0 FMUs'}; "
-                       "libcosim (the SSP runner here) loads FMI 1.0 and 2.0 only: export the FMI 2.0 "
-                       "flavour (flavour = \"native\")")
+        raise SspError(
+            f"{sc.file}: {', '.join(fmi3)} {'is an FMI 3.0 FMU' if len(fmi3) == 1 else 'are FMI 3.0 FMUs'}; "
+            "libcosim (the SSP runner here) loads FMI 1.0 and 2.0 only: export the FMI 2.0 "
+            'flavour (flavour = "native")'
+        )
     steps = {h for _, h in sc.segments}
     if len(steps) != 1:
-        raise SspError(f"{sc.file}: master.steps has {len(steps)} different step sizes; an SSP "
-                       "fixed-step experiment has one (export a scenario with a single step)")
+        raise SspError(
+            f"{sc.file}: master.steps has {len(steps)} different step sizes; an SSP "
+            "fixed-step experiment has one (export a scenario with a single step)"
+        )
     base = float(steps.pop())
     notes = []
     delayed = [c for c in sc.connections if c.delay]
     if delayed and not drop_delays:
-        raise SspError(f"{sc.file}: " + ", ".join(f"{c.source} -> {c.target} has delay = {c.delay}"
-                                                  for c in delayed)
-                       + ": SSP 1.0 (and libcosim) cannot express a computational delay, and without it "
-                       "the archive would describe a different closed loop; export a variant without "
-                       "delays, or drop them knowingly (--drop-delays)")
+        raise SspError(
+            f"{sc.file}: "
+            + ", ".join(f"{c.source} -> {c.target} has delay = {c.delay}" for c in delayed)
+            + ": SSP 1.0 (and libcosim) cannot express a computational delay, and without it "
+            "the archive would describe a different closed loop; export a variant without "
+            "delays, or drop them knowingly (--drop-delays)"
+        )
     if delayed:
-        notes.append("computational delays dropped (SSP has none): "
-                     + ", ".join(f"{c.source} -> {c.target} (delay {c.delay})" for c in delayed))
+        notes.append(
+            "computational delays dropped (SSP has none): "
+            + ", ".join(f"{c.source} -> {c.target} (delay {c.delay})" for c in delayed)
+        )
     derivs = [c for c in sc.connections if c.derivative]
     if derivs:
-        notes.append("derivative connections dropped (SSP 1.0 has no input derivatives): "
-                     + ", ".join(f"{c.derivative} for {c.target}" for c in derivs))
+        notes.append(
+            "derivative connections dropped (SSP 1.0 has no input derivatives): "
+            + ", ".join(f"{c.derivative} for {c.target}" for c in derivs)
+        )
     if sc.algorithm != "jacobi" and sc.connections:
-        notes.append(f"the scenario's master runs {sc.algorithm}; libcosim's fixed-step master "
-                     "is Jacobi (compare with [master] algorithm = \"jacobi\")")
+        notes.append(
+            f"the scenario's master runs {sc.algorithm}; libcosim's fixed-step master "
+            'is Jacobi (compare with [master] algorithm = "jacobi")'
+        )
     ratio = {name: inst.ratio(base) for name, inst in sc.fmus.items()}
     if any(r > 1 for r in ratio.values()):
-        notes.append("per-FMU steps written as the OSP annotation osp:StepSizeHint ("
-                     + ", ".join(f"{n}: {sc.fmus[n].step:g} s" for n, r in ratio.items() if r > 1)
-                     + "); libcosim honours it, plain SSP 1.0 tools and ecos 0.7 ignore it and step "
-                     "every component at the base step")
-    odd = [c for c in sc.connections if max(ratio[c.src[0]], ratio[c.dst[0]]) % min(ratio[c.src[0]],
-                                                                                     ratio[c.dst[0]])]
+        notes.append(
+            "per-FMU steps written as the OSP annotation osp:StepSizeHint ("
+            + ", ".join(f"{n}: {sc.fmus[n].step:g} s" for n, r in ratio.items() if r > 1)
+            + "); libcosim honours it, plain SSP 1.0 tools and ecos 0.7 ignore it and step "
+            "every component at the base step"
+        )
+    odd = [c for c in sc.connections if max(ratio[c.src[0]], ratio[c.dst[0]]) % min(ratio[c.src[0]], ratio[c.dst[0]])]
     if odd:
-        notes.append("libcosim exchanges a connection only every lcm of its two FMUs' ratios, the master at "
-                     "every step of the receiver; they differ for "
-                     + ", ".join(f"{c.source} -> {c.target} (ratios {ratio[c.src[0]]}, {ratio[c.dst[0]]})"
-                                 for c in odd))
-    components = tuple(Component(name, Path(inst.path), dict(inst.parameters),
-                                 float(inst.step) if ratio[name] > 1 else None)
-                       for name, inst in sc.fmus.items())
+        notes.append(
+            "libcosim exchanges a connection only every lcm of its two FMUs' ratios, the master at "
+            "every step of the receiver; they differ for "
+            + ", ".join(f"{c.source} -> {c.target} (ratios {ratio[c.src[0]]}, {ratio[c.dst[0]]})" for c in odd)
+        )
+    components = tuple(
+        Component(name, Path(inst.path), dict(inst.parameters), float(inst.step) if ratio[name] > 1 else None)
+        for name, inst in sc.fmus.items()
+    )
     connections = tuple(Connection(*c.src, *c.dst) for c in sc.connections)
     desc = sc.description + (f" [{sc.label}]" if sc.label else "")
-    system = System(name=sc.name, components=components, connections=connections,
-                    start=float(sc.start), stop=float(sc.stop), step=base,
-                    description=desc.strip())
+    system = System(
+        name=sc.name,
+        components=components,
+        connections=connections,
+        start=float(sc.start),
+        stop=float(sc.stop),
+        step=base,
+        description=desc.strip(),
+    )
     return system, notes
 
 
@@ -155,6 +181,7 @@ def export_ssp(scenario, path, variant=None, drop_delays: bool = False) -> Path:
     what it cannot carry is warned as SspNote (see system_from_scenario)."""
     if isinstance(scenario, (str, os.PathLike)):
         from wingflap.cosim import scenario as _scenario
+
         scenario = _scenario.load(scenario)
     system, notes = system_from_scenario(scenario, variant, drop_delays=drop_delays)
     out = write_ssp(system, Path(path))

@@ -7,6 +7,7 @@ it orders its slaves by an unordered map, so instances are looked up by name.
 libcosim applies, of each component, its first parameter binding
 (wingflap.ssp.parameters).
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -27,6 +28,7 @@ def _last_error() -> str:
 def load_libcosim(path: Path, step: float):
     """A libcosim execution of an SSP archive (or .ssd / folder) with a fixed step (s)."""
     from wingflap.extras import require
+
     require("ssp", "libcosimpy", what="running an SSP archive in libcosim")
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -93,8 +95,16 @@ def run_ssp_libcosim(path: Path, step: float, stop: float, outputs) -> np.ndarra
     dptr = ctypes.POINTER(ctypes.c_double)
     iptr = ctypes.POINTER(ctypes.c_int64)
     for j, (slave, ref) in enumerate(refs):
-        got = get(observer.ptr(), slave, ref, 0, n, values.ctypes.data_as(dptr),
-                  steps.ctypes.data_as(iptr), times.ctypes.data_as(iptr))
+        got = get(
+            observer.ptr(),
+            slave,
+            ref,
+            0,
+            n,
+            values.ctypes.data_as(dptr),
+            steps.ctypes.data_as(iptr),
+            times.ctypes.data_as(iptr),
+        )
         if got != n:
             raise SspError(f"libcosim returned {got} samples of {outputs[j]}, expected {n}: {_last_error()}")
         if j == 0:

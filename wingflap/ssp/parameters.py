@@ -21,6 +21,7 @@ with its own name (what the export wrote before) makes ecos apply one component'
 values at most. The name is that of libcosim's own SSP example (``initialValues``).
 Values are inline (``ssd:ParameterValues``): both read inline sets and ``.ssv`` files.
 """
+
 from __future__ import annotations
 
 import math
@@ -53,10 +54,12 @@ def add_parameter_binding(element, comp, variables: dict, name: str = PARAMETER_
     ``ssd:Component`` element; ``variables``: {name: fmpy ModelVariable} of its FMU."""
     from lxml import etree
 
-    binding = etree.SubElement(etree.SubElement(element, f"{{{SSD_NS}}}ParameterBindings"),
-                               f"{{{SSD_NS}}}ParameterBinding")
-    pset = etree.SubElement(etree.SubElement(binding, f"{{{SSD_NS}}}ParameterValues"),
-                            f"{{{SSV_NS}}}ParameterSet", version="1.0", name=name)
+    binding = etree.SubElement(
+        etree.SubElement(element, f"{{{SSD_NS}}}ParameterBindings"), f"{{{SSD_NS}}}ParameterBinding"
+    )
+    pset = etree.SubElement(
+        etree.SubElement(binding, f"{{{SSD_NS}}}ParameterValues"), f"{{{SSV_NS}}}ParameterSet", version="1.0", name=name
+    )
     params = etree.SubElement(pset, f"{{{SSV_NS}}}Parameters")
     fmu = Path(comp.fmu).name
     for pname, value in comp.parameters.items():
@@ -64,14 +67,16 @@ def add_parameter_binding(element, comp, variables: dict, name: str = PARAMETER_
         if v is None:
             raise SspError(f"component {comp.name!r}: FMU {fmu} has no variable {pname!r} to set")
         if v.causality not in ("parameter", "input"):
-            raise SspError(f"component {comp.name!r}: {pname!r} is an {v.causality}, not a "
-                           f"parameter or input; it cannot be set")
+            raise SspError(
+                f"component {comp.name!r}: {pname!r} is an {v.causality}, not a parameter or input; it cannot be set"
+            )
         try:
             text = value_text(v.type, value)
         except (TypeError, ValueError) as e:
             raise SspError(f"component {comp.name!r}: parameter {pname!r}: {e}") from None
-        etree.SubElement(etree.SubElement(params, f"{{{SSV_NS}}}Parameter", name=pname),
-                         f"{{{SSV_NS}}}{v.type}", value=text)
+        etree.SubElement(
+            etree.SubElement(params, f"{{{SSV_NS}}}Parameter", name=pname), f"{{{SSV_NS}}}{v.type}", value=text
+        )
 
 
 def parameter_sets(path: Path) -> dict:
@@ -79,8 +84,10 @@ def parameter_sets(path: Path) -> dict:
     binding order (what ecos groups by name; libcosim takes each component's first)."""
     out = {}
     for comp in read_ssd(path).iter(f"{{{SSD_NS}}}Component"):
-        for pset in comp.iterfind(f"{{{SSD_NS}}}ParameterBindings/{{{SSD_NS}}}ParameterBinding/"
-                                  f"{{{SSD_NS}}}ParameterValues/{{{SSV_NS}}}ParameterSet"):
+        for pset in comp.iterfind(
+            f"{{{SSD_NS}}}ParameterBindings/{{{SSD_NS}}}ParameterBinding/"
+            f"{{{SSD_NS}}}ParameterValues/{{{SSV_NS}}}ParameterSet"
+        ):
             values = out.setdefault(pset.get("name"), {}).setdefault(comp.get("name"), {})
             for p in pset.iterfind(f"{{{SSV_NS}}}Parameters/{{{SSV_NS}}}Parameter"):
                 typed = p[0]
@@ -93,6 +100,8 @@ def the_parameter_set(path: Path) -> str | None:
     it has several names (ecos would apply only one of them)."""
     names = list(parameter_sets(path))
     if len(names) > 1:
-        raise SspError(f"{path}: {len(names)} parameter set names ({', '.join(map(repr, names))}); ecos "
-                       "applies one: name it (parameter_set=...)")
+        raise SspError(
+            f"{path}: {len(names)} parameter set names ({', '.join(map(repr, names))}); ecos "
+            "applies one: name it (parameter_set=...)"
+        )
     return names[0] if names else None

@@ -16,6 +16,7 @@ Dialect (what libcosim 0.11's and ecos 0.7's SSP parsers read; also plain SSP 1.
   ``osp:StepSizeHint value`` of its component (libcosim steps it every
   value/baseStepSize base steps; ecos and plain SSP 1.0 tools ignore it).
 """
+
 from __future__ import annotations
 
 import math
@@ -92,10 +93,12 @@ def _step_hint(el, comp: Component, base: float) -> None:
 
     ratio = comp.step / base
     if not (math.isfinite(comp.step) and ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) <= 1e-9 * ratio):
-        raise SspError(f"component {comp.name!r}: step {comp.step!r} s is not a whole multiple of the "
-                       f"system's step {base!r} s")
-    ann = etree.SubElement(etree.SubElement(el, _q(SSD_NS, "Annotations")), _q(SSC_NS, "Annotation"),
-                           type="com.opensimulationplatform")
+        raise SspError(
+            f"component {comp.name!r}: step {comp.step!r} s is not a whole multiple of the system's step {base!r} s"
+        )
+    ann = etree.SubElement(
+        etree.SubElement(el, _q(SSD_NS, "Annotations")), _q(SSC_NS, "Annotation"), type="com.opensimulationplatform"
+    )
     etree.SubElement(ann, _q(OSP_NS, "StepSizeHint"), value=repr(float(comp.step)))
 
 
@@ -105,8 +108,7 @@ def _units(root, used: set, units: dict) -> None:
     units_el = etree.SubElement(root, _q(SSD_NS, "Units"))
     for name in sorted(used):
         bu = units[name].baseUnit
-        base = etree.SubElement(etree.SubElement(units_el, _q(SSC_NS, "Unit"), name=name),
-                                _q(SSC_NS, "BaseUnit"))
+        base = etree.SubElement(etree.SubElement(units_el, _q(SSC_NS, "Unit"), name=name), _q(SSC_NS, "BaseUnit"))
         for key in SI_BASE_UNITS:
             exp = int(getattr(bu, key, 0) or 0) if bu is not None else 0
             if exp:
@@ -136,8 +138,13 @@ def ssd_xml(system: System) -> bytes:
         for u in md.unitDefinitions:
             units.setdefault(u.name, u)
 
-    root = etree.Element(_q(SSD_NS, "SystemStructureDescription"), nsmap=NSMAP,
-                         name=system.name, version="1.0", generationTool="wingflap.ssp")
+    root = etree.Element(
+        _q(SSD_NS, "SystemStructureDescription"),
+        nsmap=NSMAP,
+        name=system.name,
+        version="1.0",
+        generationTool="wingflap.ssp",
+    )
     sys_el = etree.SubElement(root, _q(SSD_NS, "System"), name=system.name)
     if system.description:
         sys_el.set("description", system.description)
@@ -145,15 +152,20 @@ def ssd_xml(system: System) -> bytes:
     used_units = set()
     for comp in system.components:
         variables = interfaces[comp.name]
-        el = etree.SubElement(elements, _q(SSD_NS, "Component"), name=comp.name,
-                              type="application/x-fmu-sharedlibrary",
-                              source=f"resources/{Path(comp.fmu).name}")
+        el = etree.SubElement(
+            elements,
+            _q(SSD_NS, "Component"),
+            name=comp.name,
+            type="application/x-fmu-sharedlibrary",
+            source=f"resources/{Path(comp.fmu).name}",
+        )
         conns = etree.SubElement(el, _q(SSD_NS, "Connectors"))
         for v in variables.values():
             if v.causality not in ("input", "output"):
                 continue
-            t = etree.SubElement(etree.SubElement(conns, _q(SSD_NS, "Connector"), name=v.name,
-                                                  kind=v.causality), _q(SSC_NS, v.type))
+            t = etree.SubElement(
+                etree.SubElement(conns, _q(SSD_NS, "Connector"), name=v.name, kind=v.causality), _q(SSC_NS, v.type)
+            )
             if v.type == "Real" and v.unit and v.unit in units:
                 t.set("unit", v.unit)
                 used_units.add(v.unit)
@@ -164,23 +176,32 @@ def ssd_xml(system: System) -> bytes:
 
     conn_el = etree.SubElement(sys_el, _q(SSD_NS, "Connections"))
     for cn in system.connections:
-        for inst, var, kind in ((cn.start_element, cn.start_connector, "output"),
-                                (cn.end_element, cn.end_connector, "input")):
+        for inst, var, kind in (
+            (cn.start_element, cn.start_connector, "output"),
+            (cn.end_element, cn.end_connector, "input"),
+        ):
             if inst not in interfaces:
                 raise SspError(f"connection {cn}: no component named {inst!r} (have {names})")
             v = interfaces[inst].get(var)
             if v is None or v.causality != kind:
                 raise SspError(f"connection {cn}: {inst}.{var} is not an {kind} of its FMU")
-        etree.SubElement(conn_el, _q(SSD_NS, "Connection"), startElement=cn.start_element,
-                         startConnector=cn.start_connector, endElement=cn.end_element,
-                         endConnector=cn.end_connector)
+        etree.SubElement(
+            conn_el,
+            _q(SSD_NS, "Connection"),
+            startElement=cn.start_element,
+            startConnector=cn.start_connector,
+            endElement=cn.end_element,
+            endConnector=cn.end_connector,
+        )
     if used_units:
         _units(root, used_units, units)
 
-    exp = etree.SubElement(root, _q(SSD_NS, "DefaultExperiment"),
-                           startTime=repr(float(system.start)), stopTime=repr(float(system.stop)))
-    ann = etree.SubElement(etree.SubElement(exp, _q(SSD_NS, "Annotations")), _q(SSC_NS, "Annotation"),
-                           type="com.opensimulationplatform")
+    exp = etree.SubElement(
+        root, _q(SSD_NS, "DefaultExperiment"), startTime=repr(float(system.start)), stopTime=repr(float(system.stop))
+    )
+    ann = etree.SubElement(
+        etree.SubElement(exp, _q(SSD_NS, "Annotations")), _q(SSC_NS, "Annotation"), type="com.opensimulationplatform"
+    )
     algo = etree.SubElement(ann, _q(OSP_NS, "Algorithm"))
     etree.SubElement(algo, _q(OSP_NS, "FixedStepAlgorithm"), baseStepSize=repr(float(system.step)))
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
@@ -220,8 +241,7 @@ def default_experiment(path: Path) -> tuple:
     stop = exp.get("stopTime")
     fixed = exp.find(f".//{_q(OSP_NS, 'FixedStepAlgorithm')}")
     step = fixed.get("baseStepSize") if fixed is not None else None
-    return (float(exp.get("startTime", "0")), float(stop) if stop else None,
-            float(step) if step else None)
+    return (float(exp.get("startTime", "0")), float(stop) if stop else None, float(step) if step else None)
 
 
 def to_nanoseconds(t: float, what: str) -> int:

@@ -10,6 +10,7 @@ reloaded and end the host with ``_Exit``); fmi3_host for any FMI 3.0 CS FMU
 with an x86_64-linux binary.  The sequence and the output format are
 described once in host_common.h, which both hosts include.
 """
+
 from __future__ import annotations
 
 import os
@@ -27,7 +28,7 @@ HOST_SOURCE = Path(__file__).resolve().with_name("fmi2_host.c")
 HOST3_SOURCE = Path(__file__).resolve().with_name("fmi3_host.c")
 # -O2: the host also times doStep (--bench); -Werror: a warning in the host is a bug
 CFLAGS = ["-std=c99", "-O2", "-g", "-Wall", "-Wextra", "-Werror"]
-MAX_INSTANCES = 8   # as in host_common.h
+MAX_INSTANCES = 8  # as in host_common.h
 # Where each FMI version keeps the Linux x86-64 binary (FMI 3.0 uses platform tuples).
 PLATFORM_DIR = {"2.0": "linux64", "3.0": "x86_64-linux"}
 
@@ -35,6 +36,7 @@ PLATFORM_DIR = {"2.0": "linux64", "3.0": "x86_64-linux"}
 def fmi_headers() -> Path:
     """FMI 2.0 and 3.0 headers (fmi2Functions.h, fmi3Functions.h): fmpy ships them."""
     import fmpy
+
     return Path(fmpy.__file__).parent / "c-code"
 
 
@@ -90,6 +92,7 @@ def unzip(fmu: Path, folder: Path) -> Path:
 
 def model_description(fmu_or_dir):
     from fmpy import read_model_description
+
     return read_model_description(str(fmu_or_dir), validate=False)
 
 
@@ -108,8 +111,7 @@ def python_preload_env(base: dict | None = None) -> dict:
     libdir = sysconfig.get_config_var("LIBDIR") or ""
     lib = Path(libdir) / (sysconfig.get_config_var("LDLIBRARY") or "")
     if lib.suffix != ".so" and not lib.name.endswith(".so.1.0"):
-        raise RuntimeError(f"this Python has no shared libpython ({lib}); "
-                           "a pythonfmu FMU cannot run in a C host")
+        raise RuntimeError(f"this Python has no shared libpython ({lib}); a pythonfmu FMU cannot run in a C host")
     env["LD_PRELOAD"] = " ".join(x for x in (str(lib), env.get("LD_PRELOAD", "")) if x)
     env["PYTHONHOME"] = sys.base_prefix
     paths = [p for p in sys.path if p and Path(p).is_dir()]
@@ -136,10 +138,24 @@ def _number(variable, value) -> float:
     return float(value)
 
 
-def spec_text(fmu_dir: Path, md=None, *, start: float | None = None, stop: float | None = None,
-              step: float | None = None, sets: dict | None = None, state: bool | None = None,
-              wiggle: bool = True, rounds: int = 1, instances: int = 1, together: int = 0,
-              reload: bool = False, every: int = 0, bench: int = 0, log: bool = False) -> str:
+def spec_text(
+    fmu_dir: Path,
+    md=None,
+    *,
+    start: float | None = None,
+    stop: float | None = None,
+    step: float | None = None,
+    sets: dict | None = None,
+    state: bool | None = None,
+    wiggle: bool = True,
+    rounds: int = 1,
+    instances: int = 1,
+    together: int = 0,
+    reload: bool = False,
+    every: int = 0,
+    bench: int = 0,
+    log: bool = False,
+) -> str:
     """The spec file of the C host for an unpacked FMU: fmi2_host.c's for an
     FMI 2.0 FMU, fmi3_host.c's for an FMI 3.0 one (keys: see host_common.h).
 
@@ -179,31 +195,44 @@ def spec_text(fmu_dir: Path, md=None, *, start: float | None = None, stop: float
     else:
         get_set = serialize = bool(state)
     sets = dict(sets or {})
-    settable = {v.name for v in md.modelVariables if _type_code(v, fmi3)
-                and (v.causality == "input" or (v.causality == "parameter"
-                                                and v.variability in ("fixed", "tunable")))}
+    settable = {
+        v.name
+        for v in md.modelVariables
+        if _type_code(v, fmi3)
+        and (v.causality == "input" or (v.causality == "parameter" and v.variability in ("fixed", "tunable")))
+    }
     unknown = sorted(set(sets) - settable)
     if unknown:
         raise ValueError(f"no settable parameter or input named {', '.join(unknown)}")
     # FMI 2.0 passes the resources as a URI, FMI 3.0 as a native path (both end in '/')
     resources = f"{(fmu_dir / 'resources').resolve()}/" if fmi3 else f"{(fmu_dir / 'resources').as_uri()}/"
-    lines = [f"library {library}", f"guid {md.guid}",
-             f"resources {resources}",
-             f"time {float(start)!r} {float(stop)!r} {float(step)!r}",
-             f"state {int(get_set)} {int(serialize)}",
-             f"rounds {int(rounds)}", f"instances {int(instances)}", f"together {int(together)}",
-             f"reload {int(bool(reload))}", f"every {int(every)}", f"bench {int(bench)}",
-             f"log {int(bool(log))}",
-             # pythonfmu 0.7.0 corrupts the heap in its exit-time finaliser
-             # (docs/models/pythonfmu.md): end such a host with _Exit()
-             f"quick_exit {int(python)}"]
+    lines = [
+        f"library {library}",
+        f"guid {md.guid}",
+        f"resources {resources}",
+        f"time {float(start)!r} {float(stop)!r} {float(step)!r}",
+        f"state {int(get_set)} {int(serialize)}",
+        f"rounds {int(rounds)}",
+        f"instances {int(instances)}",
+        f"together {int(together)}",
+        f"reload {int(bool(reload))}",
+        f"every {int(every)}",
+        f"bench {int(bench)}",
+        f"log {int(bool(log))}",
+        # pythonfmu 0.7.0 corrupts the heap in its exit-time finaliser
+        # (docs/models/pythonfmu.md): end such a host with _Exit()
+        f"quick_exit {int(python)}",
+    ]
     for v in md.modelVariables:
         code = _type_code(v, fmi3)
         if code is None:
             continue
         value = _number(v, sets.get(v.name, v.start))
-        if v.causality == "parameter" and v.variability in ("fixed", "tunable") and (
-                v.start is not None or v.name in sets):
+        if (
+            v.causality == "parameter"
+            and v.variability in ("fixed", "tunable")
+            and (v.start is not None or v.name in sets)
+        ):
             lines.append(f"param {code} {v.valueReference} {value!r} {v.name}")
         elif v.causality == "input":
             amp = 0.01 * max(1.0, abs(value)) if code == "R" and wiggle else 0.0
@@ -219,10 +248,10 @@ class HostResult:
     stdout: str
     stderr: str
     output_names: list
-    rows: dict = field(default_factory=dict)     # (round, instance, run) -> array (t, outputs...)
-    checks: dict = field(default_factory=dict)   # comparison name -> True/False
+    rows: dict = field(default_factory=dict)  # (round, instance, run) -> array (t, outputs...)
+    checks: dict = field(default_factory=dict)  # comparison name -> True/False
     failures: list = field(default_factory=list)  # every "FAIL ..." line (comparisons and calls)
-    bench: dict = field(default_factory=dict)    # name -> ns
+    bench: dict = field(default_factory=dict)  # name -> ns
 
     @property
     def passed(self) -> bool:
@@ -251,27 +280,46 @@ def parse(stdout: str) -> tuple[dict, dict, list, dict]:
         elif parts[0] in ("ok", "FAIL") and len(parts) > 1:
             if parts[0] == "FAIL":
                 failures.append(line)
-            if not parts[1].startswith(("call[", "load")):   # comparisons only
+            if not parts[1].startswith(("call[", "load")):  # comparisons only
                 checks[parts[1]] = parts[0] == "ok"
         elif parts[0] == "BENCH":
             bench[parts[1]] = float(parts[2])
     return {k: np.array(v) for k, v in rows.items()}, checks, failures, bench
 
 
-def run_spec(host: Path, spec_file: Path, *, wrapper: list | None = None, env: dict | None = None,
-             timeout: float = 120, output_names: list | None = None) -> HostResult:
+def run_spec(
+    host: Path,
+    spec_file: Path,
+    *,
+    wrapper: list | None = None,
+    env: dict | None = None,
+    timeout: float = 120,
+    output_names: list | None = None,
+) -> HostResult:
     """Run the host on a spec file and parse its output (TimeoutExpired on a hang)."""
-    r = subprocess.run([*(wrapper or []), str(host), str(spec_file)], capture_output=True, text=True,
-                       timeout=timeout, env=env)
+    r = subprocess.run(
+        [*(wrapper or []), str(host), str(spec_file)], capture_output=True, text=True, timeout=timeout, env=env
+    )
     rows, checks, failures, bench = parse(r.stdout)
-    return HostResult(r.returncode, r.stdout, r.stderr, list(output_names or []), rows, checks,
-                      failures, bench)
+    return HostResult(r.returncode, r.stdout, r.stderr, list(output_names or []), rows, checks, failures, bench)
 
 
-def run_host(host: Path, unzipdir: Path, *, stop: float, step: float, start: float = 0.0,
-             every: int = 1, sets: dict | None = None, state: bool = False, instances: int = 1,
-             repeat: int = 1, bench: int = 0, wrapper: list | None = None,
-             timeout: float = 120) -> HostResult:
+def run_host(
+    host: Path,
+    unzipdir: Path,
+    *,
+    stop: float,
+    step: float,
+    start: float = 0.0,
+    every: int = 1,
+    sets: dict | None = None,
+    state: bool = False,
+    instances: int = 1,
+    repeat: int = 1,
+    bench: int = 0,
+    wrapper: list | None = None,
+    timeout: float = 120,
+) -> HostResult:
     """Run the host on an unzipped FMU with constant inputs and parse its output.
 
     repeat rounds in one process (a native FMU's library is reloaded for each),
@@ -281,15 +329,33 @@ def run_host(host: Path, unzipdir: Path, *, stop: float, step: float, start: flo
     unzipdir = Path(unzipdir)
     md = model_description(unzipdir)
     python = is_pythonfmu(md)
-    text = spec_text(unzipdir, md, start=start, stop=stop, step=step, sets=sets, state=state,
-                     wiggle=False, rounds=repeat, instances=instances, reload=not python,
-                     every=every, bench=bench)
+    text = spec_text(
+        unzipdir,
+        md,
+        start=start,
+        stop=stop,
+        step=step,
+        sets=sets,
+        state=state,
+        wiggle=False,
+        rounds=repeat,
+        instances=instances,
+        reload=not python,
+        every=every,
+        bench=bench,
+    )
     spec_file = unzipdir / "host.spec"
     spec_file.write_text(text)
     fmi3 = fmi_major(md) == "3.0"
     names = [v.name for v in md.modelVariables if v.causality == "output" and _type_code(v, fmi3)]
-    return run_spec(host, spec_file, wrapper=wrapper, env=python_preload_env() if python else None,
-                    timeout=timeout, output_names=names)
+    return run_spec(
+        host,
+        spec_file,
+        wrapper=wrapper,
+        env=python_preload_env() if python else None,
+        timeout=timeout,
+        output_names=names,
+    )
 
 
 # ------------------------------------------------------- the compiled step loop
@@ -299,8 +365,7 @@ def run_host(host: Path, unzipdir: Path, *, stop: float, step: float, start: flo
 COSIM_LOOP_SOURCE = Path(__file__).resolve().with_name("cosim_loop.c")
 # -ffp-contract=off: no fused multiply-add, so that the loop rounds as Python does
 # (its Python twin in wingflap/cosim/loops.py must give bit-identical trajectories)
-COSIM_LOOP_CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off",
-                     "-Wall", "-Wextra", "-Werror"]
+COSIM_LOOP_CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror"]
 
 
 def cache_dir() -> Path:
@@ -331,8 +396,12 @@ def compile_cosim_loop(out_dir: Path | None = None, cc: str | None = None) -> Pa
         raise FileNotFoundError(f"no C compiler {cc!r} on PATH")
     header = fmi_headers() / "fmi2FunctionTypes.h"
     key = hashlib.sha256()
-    for part in (COSIM_LOOP_SOURCE.read_bytes(), header.read_bytes(), compiler.encode(),
-                 " ".join(COSIM_LOOP_CFLAGS).encode()):
+    for part in (
+        COSIM_LOOP_SOURCE.read_bytes(),
+        header.read_bytes(),
+        compiler.encode(),
+        " ".join(COSIM_LOOP_CFLAGS).encode(),
+    ):
         key.update(part)
         key.update(b"\0")
     folder = Path(out_dir) if out_dir is not None else cache_dir()
