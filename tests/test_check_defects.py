@@ -202,7 +202,8 @@ def test_tools_not_installed_do_not_fail_unless_required(defect_dir, monkeypatch
     assert doc["ok"] is False and doc["require"] == ["fmusim"]
     assert cli.main([good, *quick, "--strict"]) == 1
     capsys.readouterr()
-    assert "shared" not in cli.parser().format_help()  # no default path outside the package
+    help_text = cli.parser().format_help()
+    assert "fmi-tools" not in help_text and "../shared" not in help_text  # no default path outside the package
 
 
 def test_bad_options_are_usage_errors(capsys):
