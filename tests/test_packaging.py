@@ -65,12 +65,17 @@ def run(*args, cwd, timeout=900):
 
 @pytest.fixture(scope="module")
 def built(installed):
-    """`wingflap build --dist DIR` in a folder outside the checkout: the native FMUs."""
+    """`wingflap build --dist DIR` in a folder outside the checkout, as `make demo` builds:
+    every flavour a core install can build (native and FMI 3.0), the pythonfmu one left
+    out in one line naming its extra."""
     py, wingflap, root = installed
     work = root / "elsewhere"
     work.mkdir()
-    p = run(wingflap, "build", "--dist", work / "dist", "--flavour", "native", cwd=work)
+    p = run(wingflap, "build", "--dist", work / "dist", cwd=work)
     assert p.returncode == 0, p.stderr[-3000:]
+    assert "the pythonfmu flavour left out: it needs the pythonfmu extra" in p.stderr, p.stderr[-3000:]
+    assert (work / "dist" / "WingFlap.fmu").is_file() and (work / "dist" / "fmi3" / "WingFlap.fmu").is_file()
+    assert not (work / "dist" / "pythonfmu").exists()
     return work
 
 

@@ -27,6 +27,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from wingflap import extras
 from wingflap.extras import MissingExtra
 from wingflap.fmus import build, docs, pythonfmu
 from wingflap.paths import FLAVOURS
@@ -114,8 +115,16 @@ def main(argv: list[str] | None = None, prog: str = "wingflap build") -> int:
         unknown = [m for m in args.model if m not in known]
         if unknown:
             ap.error(f"no model {', '.join(unknown)} in fmu_src/ (models: {', '.join(known)})")
+    flavours = args.flavour
+    if not flavours and not extras.have("pythonfmu"):
+        # every flavour this installation can build: a core install has no pythonfmu; say so, once
+        flavours = tuple(f for f in FLAVOURS if f != "pythonfmu")
+        print(
+            f"{prog}: the pythonfmu flavour left out: it needs the pythonfmu extra (pip install 'wingflap[pythonfmu]')",
+            file=sys.stderr,
+        )
     try:
-        fmus = build.build_all(args.dist, force=args.force, flavours=args.flavour, models=args.model)
+        fmus = build.build_all(args.dist, force=args.force, flavours=flavours, models=args.model)
     except MissingExtra as e:  # one line naming the extra to install; nothing was built: exit 2
         print(e.for_command(prog), file=sys.stderr)
         return 2
