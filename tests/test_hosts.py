@@ -54,7 +54,7 @@ from wingflap.fmi import host
 from wingflap.fmus import native as build_native
 
 MODELS = build_native.available_models()
-TOOLS = check.SHARED_TOOLS
+TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"  # the checkout's independent tools
 FMI4J = TOOLS / "fmi4j" / "run"
 needs_tools = pytest.mark.skipif(not TOOLS.is_dir(), reason=f"no {TOOLS} (the independent FMI hosts)")
 

@@ -71,7 +71,7 @@ from wingflap.fmus import native as build_native
 from wingflap.physics import actuator, model
 
 ME_MODELS = [m for m in build_native.available_models() if decl.declaration(m).model_exchange]
-TOOLS = check.SHARED_TOOLS
+TOOLS = Path(__file__).resolve().parents[2] / "shared" / "fmi-tools"  # the checkout's independent tools
 needs_tools = pytest.mark.skipif(not TOOLS.is_dir(), reason=f"no {TOOLS} (the independent FMI hosts)")
 
 TOL_CVODE = 1e-12  # fmusim --tolerance and fmpy relative_tolerance (absolute: x nominal 1)

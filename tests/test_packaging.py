@@ -53,7 +53,8 @@ def installed(tmp_path_factory):
         text=True,
         timeout=900,
     )
-    if p.returncode and ("NewConnectionError" in p.stderr or "No matching distribution" in p.stderr):
+    # only an unreachable registry skips (an impossible pin also says "No matching distribution": a failure)
+    if p.returncode and ("NewConnectionError" in p.stderr or "Network is unreachable" in p.stderr):
         pytest.skip(f"the package registry is unreachable: {p.stderr.strip().splitlines()[-1]}")
     assert p.returncode == 0, p.stderr[-3000:]
     return py, env_dir / "bin" / "wingflap", root

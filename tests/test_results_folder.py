@@ -101,7 +101,6 @@ def test_files_get_the_permissions_the_umask_gives(tmp_path, dist):
 def test_out_naming_a_file_is_refused_before_running(tmp_path, dist):
     target = tmp_path / "taken"
     target.write_text("mine")
-    t0 = time.perf_counter()
     p = subprocess.run(
         [
             sys.executable,
@@ -124,7 +123,8 @@ def test_out_naming_a_file_is_refused_before_running(tmp_path, dist):
     assert "is a file, not a folder" in p.stderr and "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
     assert target.read_text() == "mine"
-    assert time.perf_counter() - t0 < 60  # refused before a 2 s x 2 run sweep... and its V_F
+    # refused before running: no staging folder, no kept runs beside the target
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["taken", *[q.name for q in tmp_path.glob("*.toml")]])
 
 
 def test_summary_and_terminal_show_display_units(tmp_path, dist, capsys):

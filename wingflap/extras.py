@@ -18,6 +18,7 @@ EXTRAS = {
     "ssp": ("libcosimpy",),
     "report": ("jinja2", "threadpoolctl"),
     "pythonfmu": ("pythonfmu",),
+    "store": ("pyarrow", "pandas", "xarray"),
 }
 
 

@@ -73,7 +73,6 @@ from wingflap.check.runs import (  # noqa: F401
 )
 from wingflap.check.tools import (  # noqa: F401  (re-exported: wingflap.check.checks is where users and tests find them)
     NOT_PORTABLE_ENV,
-    SHARED_TOOLS,
     TIMEOUT_S,
     TOOL_NAMES,
     NotInstalled,

@@ -14,17 +14,11 @@ import shutil
 from pathlib import Path
 
 from wingflap.check import limits
-from wingflap.paths import REPO
 
 # The wait for one program run when run_fmucheck / run_fmusim are called
 # directly (tests on a loaded machine), s; wingflap check's own limit is
 # limits.DEFAULT_TIMEOUT_S (--timeout).
 TIMEOUT_S = 300
-# Where this project's own tests find the independent FMI hosts (fmuCheck,
-# fmusim, FMI4j; README there): beside a checkout.  Never a default of the
-# checker (find_tool does not look here); tests/conftest.py passes them on
-# through WINGFLAP_FMUCHECK and WINGFLAP_FMUSIM.
-SHARED_TOOLS = REPO.parent / "shared" / "fmi-tools"
 # What a host needs to run a pythonfmu FMU (wingflap.fmi.host.python_preload_env)
 # and a portable FMU must not: removed for the third-party tools.
 NOT_PORTABLE_ENV = ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME")

@@ -96,7 +96,15 @@ def main(argv: list[str] | None = None, prog: str = "wingflap build") -> int:
     args = ap.parse_args(argv)
     tag = prog.removeprefix("python ")  # error lines: "build_fmu.py: ..." / "wingflap build: ..."
     if args.update_docs:
-        changed = docs.update_docs(args.model or None, docs_dir=args.docs_dir)
+        try:
+            changed = docs.update_docs(args.model or None, docs_dir=args.docs_dir)
+        except OSError as e:  # no docs folder there (an installed package has none): one line
+            print(
+                f"{tag}: --update-docs: {e.strerror or e}: {e.filename or args.docs_dir} "
+                "(name the folder with --docs-dir)",
+                file=sys.stderr,
+            )
+            return 2
         print("docs updated: " + (", ".join(changed) if changed else "none (up to date)"))
         return 0
     if args.python:

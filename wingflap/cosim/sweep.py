@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from glob import escape as glob_escape
@@ -264,10 +265,27 @@ def run_all(
 def uses_store(sc: Scenario) -> bool:
     """Whether the runs of sc go into the Parquet store ([results] store; auto: above
     format.STORE_AUTO_RUNS runs, so a small scenario keeps its CSV per run)."""
+    from wingflap import extras
     from wingflap.cosim.format import STORE_AUTO_RUNS
 
     store = sc.results.get("store", "auto")
-    return store == "parquet" or (store == "auto" and sc.n_runs() > STORE_AUTO_RUNS)
+    if store == "parquet":
+        extras.require("store", "pyarrow", "pandas", what='[results] store = "parquet"')
+        return True
+    if store == "auto" and sc.n_runs() > STORE_AUTO_RUNS:
+        if extras.have("store"):
+            return True
+        if not _told_no_store:  # a core install: the runs' files as for a small scenario, said once
+            _told_no_store.append(True)
+            print(
+                f"wingflap: {sc.n_runs()} runs written as a CSV and JSON each: the Parquet store needs "
+                "the store extra (pip install 'wingflap[store]')",
+                file=sys.stderr,
+            )
+    return False
+
+
+_told_no_store: list = []
 
 
 def _resumable(out: Path):

@@ -40,7 +40,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 COMMON_CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off")
-WINE = "/usr/lib/wine/wine64"  # Debian's wine64 (not on PATH)
+# $WINGFLAP_WINE, else wine64 or wine on PATH, else Debian's wine64 (installed off PATH)
+WINE = (
+    os.environ.get("WINGFLAP_WINE")
+    or shutil.which("wine64")
+    or (shutil.which("wine") if not Path("/usr/lib/wine/wine64").is_file() else None)
+    or "/usr/lib/wine/wine64"
+)
 AARCH64_SYSROOT = "/usr/aarch64-linux-gnu"
 
 

@@ -201,6 +201,10 @@ def load(folder, histories: str | None = "xarray", variables: list | None = None
     recorded name (SI, ``attrs["unit"]``), the case and swept values as coordinates
     along run; "dataframe" -> the long pandas DataFrame (one row per run and time);
     None -> not read.  variables: read only these recorded names."""
+    from wingflap import extras
+
+    extras.require("store", "pyarrow", "pandas", *(("xarray",) if histories == "xarray" else ()),
+                   what="wingflap.load_results")
     import pyarrow.dataset as ds
     folder = Path(folder)
     if not (folder / HISTORIES).is_dir():
