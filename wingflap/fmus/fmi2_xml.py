@@ -19,8 +19,22 @@ LOG_CATEGORIES = {
 }
 
 
-def _fmt_number(x) -> str:
+def xml_number(x) -> str:
+    """A number as modelDescription.xml writes it (FMI 2.0 and 3.0): an int as is, else repr of the float."""
     return str(x) if isinstance(x, int) and not isinstance(x, bool) else repr(float(x))
+
+
+def add_default_experiment(root, meta: dict) -> None:
+    """<DefaultExperiment> from the declaration's [model] defaults (s), the same in FMI 2.0 and 3.0."""
+    etree.SubElement(
+        root,
+        "DefaultExperiment",
+        {
+            "startTime": xml_number(meta.get("default_start", 0.0)),
+            "stopTime": xml_number(meta.get("default_stop", 10.0)),
+            "stepSize": xml_number(meta.get("default_step", 1e-3)),
+        },
+    )
 
 
 def model_description_xml(model: str = decl.PLANT, sources: list[str] | None = None) -> str:
@@ -102,15 +116,7 @@ def model_description_xml(model: str = decl.PLANT, sources: list[str] | None = N
     for name, text in LOG_CATEGORIES.items():
         etree.SubElement(lc, "Category", name=name, description=text)
 
-    etree.SubElement(
-        root,
-        "DefaultExperiment",
-        {
-            "startTime": _fmt_number(meta.get("default_start", 0.0)),
-            "stopTime": _fmt_number(meta.get("default_stop", 10.0)),
-            "stepSize": _fmt_number(meta.get("default_step", 1e-3)),
-        },
-    )
+    add_default_experiment(root, meta)
 
     mv = etree.SubElement(root, "ModelVariables")
     index_of = {v.name: i + 1 for i, v in enumerate(vs)}  # ModelVariables index, 1-based

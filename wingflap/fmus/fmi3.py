@@ -46,6 +46,7 @@ from lxml import etree
 from wingflap import declarations as decl
 from wingflap.fmi import platforms as plat
 from wingflap.fmus import native as _native
+from wingflap.fmus.fmi2_xml import add_default_experiment, xml_number
 from wingflap.fmus.native import BuildError
 from wingflap.paths import FMU_SRC
 
@@ -212,10 +213,6 @@ def layout(model: str) -> Layout:
 # ------------------------------------------------------ modelDescription
 
 
-def _num(x) -> str:
-    return str(int(x)) if isinstance(x, int) and not isinstance(x, bool) else repr(float(x))
-
-
 def model_description_xml(model: str) -> str:
     """modelDescription.xml (FMI 3.0: co-simulation, and Model Exchange where the
     declaration says model_exchange = true) of ``model``."""
@@ -282,15 +279,7 @@ def model_description_xml(model: str) -> str:
     for name, text in _native.LOG_CATEGORIES.items():
         etree.SubElement(lc, "Category", name=name, description=text.replace("fmi2", "fmi3"))
 
-    etree.SubElement(
-        root,
-        "DefaultExperiment",
-        {
-            "startTime": _num(meta.get("default_start", 0.0)),
-            "stopTime": _num(meta.get("default_stop", 10.0)),
-            "stepSize": _num(meta.get("default_step", 1e-3)),
-        },
-    )
+    add_default_experiment(root, meta)
 
     mv = etree.SubElement(root, "ModelVariables")
     for v in lay.variables:
@@ -308,7 +297,7 @@ def model_description_xml(model: str) -> str:
             if v.display_unit:
                 attrs["displayUnit"] = v.display_unit
         if v.start is not None:
-            attrs["start"] = _num(int(v.start)) if v.type == "Int32" else repr(float(v.start))
+            attrs["start"] = xml_number(int(v.start)) if v.type == "Int32" else repr(float(v.start))
         if v.derivative is not None:
             attrs["derivative"] = str(v.derivative)
         etree.SubElement(mv, v.type, attrs)
