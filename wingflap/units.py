@@ -15,13 +15,25 @@ from __future__ import annotations
 
 import math
 import re
-from functools import cache
+from functools import cache, lru_cache
 
-import pint
 
-# One registry for the process; pint's US definitions (ft, lbf, slug) are the
-# exact NIST ones, the same as plant_variables.toml's [us_units].
-UREG = pint.UnitRegistry()
+@cache
+def registry():
+    """The one pint registry of the process, made on first use: pint's import and the
+    registry take ~0.5 s, which a sweep worker running concrete (SI) variants never
+    needs. pint's US definitions (ft, lbf, slug) are the exact NIST ones, the same as
+    plant_variables.toml's [us_units]."""
+    import pint
+
+    return pint.UnitRegistry()
+
+
+def __getattr__(name):  # UREG stays the registry's public name (PEP 562: made when first read)
+    if name == "UREG":
+        return registry()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 _V_F = re.compile(r"^\s*(?P<k>[-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?)?\s*\*?\s*V_F\s*$")
 
@@ -43,7 +55,7 @@ def fmi_to_pint(unit: str | None) -> str:
 def pint_unit(unit: str | None):
     """The pint unit for an FMI unit name (cached); UnitError if pint does not know it."""
     try:
-        return UREG.Unit(fmi_to_pint(unit))
+        return registry().Unit(fmi_to_pint(unit))
     except Exception as e:  # pint raises several error types
         raise UnitError(f"unknown unit {unit!r} ({e})") from None
 
@@ -59,7 +71,7 @@ def compatible(unit_a: str | None, unit_b: str | None) -> bool:
         return (unit_a or "") == (unit_b or "")
     if a.dimensionality != b.dimensionality:
         return False
-    return math.isclose(UREG.Quantity(1.0, a).to(b).magnitude, 1.0, rel_tol=1e-12)
+    return math.isclose(registry().Quantity(1.0, a).to(b).magnitude, 1.0, rel_tol=1e-12)
 
 
 def is_flutter_relative(value) -> bool:
@@ -78,21 +90,30 @@ def to_si(value, unit: str | None = None, V_F: float | None = None):
         return value
     if not isinstance(value, str):
         raise UnitError(f"expected a number or a string with a unit, got {type(value).__name__} {value!r}")
+    return _str_to_si(value, unit, V_F)
+
+
+@lru_cache(maxsize=4096)
+def _str_to_si(value: str, unit: str | None, V_F: float | None) -> float:
+    """to_si of a string (cached: every variant of a sweep converts the same strings
+    again, and pint's parser was most of the time it took to resolve one)."""
     m = _V_F.match(value)
     if m:
         if V_F is None:
             raise UnitError(f"{value!r} is relative to the flutter speed V_F, which is not known here")
-        if unit is not None and pint_unit(unit).dimensionality != UREG.Unit("m/s").dimensionality:
+        if unit is not None and pint_unit(unit).dimensionality != registry().Unit("m/s").dimensionality:
             raise UnitError(f"{value!r} is a speed but the variable's unit is {unit!r}")
         k = float(m.group("k")) if m.group("k") else 1.0
         return k * V_F
     try:
-        q = UREG.Quantity(value)
+        q = registry().Quantity(value)
     except Exception as e:
         raise UnitError(f"cannot read {value!r} as a number with a unit ({e})") from None
     target = pint_unit(unit)
-    if not isinstance(q, UREG.Quantity):  # pint returns a plain number for "2.5"
+    if not isinstance(q, registry().Quantity):  # pint returns a plain number for "2.5"
         return float(q)
+    import pint  # imported by registry() above
+
     try:
         return float(q.to(target).magnitude)
     except pint.DimensionalityError:
@@ -121,5 +142,5 @@ def display(si_unit: str | None, shown: str | None = None) -> tuple:
     """
     if not shown:
         return 1.0, unit_label(si_unit)
-    f = UREG.Quantity(1.0, pint_unit(si_unit)).to(UREG.Unit(shown)).magnitude
+    f = registry().Quantity(1.0, pint_unit(si_unit)).to(registry().Unit(shown)).magnitude
     return float(f), shown
