@@ -126,6 +126,43 @@ def test_batches_cover_every_run_once_in_order():
         assert max(len(x) for x in b) <= batches_mod.MAX_BATCH
 
 
+def test_batcher_sizes_batches_by_measured_time_and_shrinks_them_at_the_end():
+    """Guided self-scheduling (batches.Batcher): every run handed out once, in order;
+    the first batches have FIRST_BATCH runs; once a run is known to take 1 ms, a batch
+    holds TARGET_BATCH_S of work but never more than 1/(IN_FLIGHT x workers) of the
+    runs left; 1 MB results per run cap it at MAX_BATCH_BYTES."""
+    from types import SimpleNamespace
+
+    def result(nbytes):
+        return SimpleNamespace(time=np.zeros(0), data=np.zeros(nbytes // 8))
+
+    jobs, workers = list(range(10_000)), 2
+    b = batches_mod.Batcher(jobs, workers)
+    first = [b.take() for _ in range(batches_mod.IN_FLIGHT * workers)]
+    assert [len(x) for x in first] == [batches_mod.FIRST_BATCH] * 4
+    b.measured(0.001 * 8, [(i, result(800)) for x in first for i in x])  # 1 ms a run
+    sizes, handed = [], [i for x in first for i in x]
+    while batch := b.take():
+        sizes.append(len(batch))
+        handed += batch
+    assert handed == jobs
+    left = 10_000 - 8
+    assert sizes[0] == min(round(batches_mod.TARGET_BATCH_S / 0.001), -(-left // 4))
+    assert max(sizes) <= batches_mod.TARGET_BATCH_S / 0.001 and sizes[-1] == 1
+    assert all(x >= y for x, y in zip(sizes, sizes[1:]))  # never grows again: a short tail
+    big = batches_mod.Batcher(jobs, workers)
+    big.measured(0.001, [(0, result(1 << 20))])  # 1 MB of results a run
+    assert len(big.take()) == batches_mod.MAX_BATCH_BYTES // (1 << 20)
+
+
+def test_a_worker_imports_no_unit_parser():
+    """A sweep worker runs concrete SI variants: importing what run_batch needs must not
+    import pint (its import and registry were half of a spawned worker's start-up)."""
+    code = "import sys, wingflap.cosim.batches, wingflap.cosim.master; print('pint' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
 def _wait_for(path, seconds=60):
     deadline = time.time() + seconds
     while time.time() < deadline:

@@ -5,6 +5,15 @@ A batch is [(index, variant)]; each variant runs with wingflap.cosim.master.run
 and comes back as (index, RunResult).  [results] record_interval thins the
 stored time history here, in the worker, so that less crosses the wire; the
 metrics were computed by the run on every communication point.
+
+Batch sizes (:class:`Batcher`): a sweep's runs take anything from a millisecond
+to minutes, so a batch is sized by the time its runs take, measured on the first
+ones, not by a count: guided self-scheduling (Polychronopoulos & Kuck 1987, as
+OpenMP's ``schedule(guided)``): each new batch takes 1/(IN_FLIGHT x workers) of
+the runs not yet handed out, at most TARGET_BATCH_S seconds and MAX_BATCH_BYTES
+of results, so that dispatch (a few ms a batch) is a small share of a long sweep,
+the batches get smaller towards the end (no worker waits on the last big one)
+and the client holds at most IN_FLIGHT x workers batches of results at once.
 """
 
 from __future__ import annotations
@@ -12,11 +21,17 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import time
+from dataclasses import replace
 
 import numpy as np
 
 BATCHES_PER_WORKER = 2
-MAX_BATCH = 32  # runs per batch at most: a batch's results are what the client holds at once
+MAX_BATCH = 32  # runs per batch of batches() (a fixed split; the sweeps use Batcher)
+IN_FLIGHT = 2  # batches handed to each worker at once: one running, one waiting
+FIRST_BATCH = 2  # runs in each of the first batches, which measure a run's time
+TARGET_BATCH_S = 0.5  # seconds of work per batch once a run's time is known
+MAX_BATCH_BYTES = 16 << 20  # results of one batch: what the client holds per batch
 
 
 def batches(jobs: list, workers: int, per_worker: int = BATCHES_PER_WORKER, max_batch: int = MAX_BATCH) -> list:
@@ -25,6 +40,39 @@ def batches(jobs: list, workers: int, per_worker: int = BATCHES_PER_WORKER, max_
     n = max(1, min(len(jobs), workers * per_worker))
     size = max(1, min(math.ceil(len(jobs) / n), max_batch))
     return [jobs[k : k + size] for k in range(0, len(jobs), size)]
+
+
+class Batcher:
+    """Hands out [(index, variant)] in batches sized as the module docstring says.
+
+    ``take()`` -> the next batch (in order), or [] when every run is handed out;
+    ``measured(seconds, results)`` after each batch: the batch's time in its
+    worker and its [(index, RunResult)], which update the cost of one run."""
+
+    def __init__(self, jobs: list, workers: int, target_s: float = TARGET_BATCH_S, max_bytes: int = MAX_BATCH_BYTES):
+        self.jobs, self.workers = list(jobs), max(1, workers)
+        self.target_s, self.max_bytes = target_s, max_bytes
+        self.next = 0
+        self.runs_measured, self.seconds, self.bytes = 0, 0.0, 0
+
+    def take(self) -> list:
+        left = len(self.jobs) - self.next
+        size = min(left, max(1, math.ceil(left / (IN_FLIGHT * self.workers))))
+        if self.runs_measured:
+            per_s = self.seconds / self.runs_measured
+            per_b = self.bytes / self.runs_measured
+            size = min(size, max(1, int(self.target_s / per_s) if per_s > 0 else size))
+            size = min(size, max(1, int(self.max_bytes / per_b) if per_b > 0 else size))
+        else:
+            size = min(size, FIRST_BATCH)
+        batch = self.jobs[self.next : self.next + size]
+        self.next += size
+        return batch
+
+    def measured(self, seconds: float, results: list) -> None:
+        self.runs_measured += len(results)
+        self.seconds += seconds
+        self.bytes += sum(r.time.nbytes + r.data.nbytes for _, r in results)
 
 
 def thin(result, interval):
@@ -46,10 +94,34 @@ def thin(result, interval):
 
 
 def run_batch(batch):
-    """[(index, variant)] -> [(index, RunResult)] (in a worker or here)."""
+    """[(index, variant)] -> [(index, RunResult)] (in a worker or here).  A variant
+    sent without its ModelInfo (:func:`light`) gets it back here, once per FMU file."""
     from wingflap.cosim import master
 
-    return [(i, thin(master.run(v, out_dir=None), v.results.get("record_interval"))) for i, v in batch]
+    return [(i, thin(master.run(hydrate(v), out_dir=None), v.results.get("record_interval"))) for i, v in batch]
+
+
+def timed_batch(batch):
+    """(seconds in this process, run_batch(batch)): what a Batcher measures."""
+    t0 = time.perf_counter()
+    out = run_batch(batch)
+    return time.perf_counter() - t0, out
+
+
+def light(variant):
+    """The variant without its FMUs' parsed modelDescriptions (ModelInfo: most of a
+    pickled variant and of the cost of sending it); run_batch reads them again."""
+    return replace(variant, fmus={k: replace(i, model=None) for k, i in variant.fmus.items()})
+
+
+def hydrate(variant):
+    """The variant with every FMU's ModelInfo (wingflap.fmi.info.model_info caches it per file)."""
+    if all(i.model is not None for i in variant.fmus.values()):
+        return variant
+    from wingflap.fmi.info import model_info
+
+    fmus = {k: i if i.model is not None else replace(i, model=model_info(i.path)) for k, i in variant.fmus.items()}
+    return replace(variant, fmus=fmus)
 
 
 def fmu_hash(path) -> str:

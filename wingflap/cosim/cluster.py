@@ -3,7 +3,8 @@
 The client sends what a run needs: each FMU once per worker, named by its
 content hash (:class:`FMUDepot`, a worker plugin: it writes the files into the
 worker's own directory on every worker, present and future), and the concrete
-scenarios, in batches; workers send back RunResults.  Only the client writes
+scenarios, in batches sized by the time their runs take (batches.Batcher);
+workers send back RunResults.  Only the client writes
 files.  Imported only when a scheduler is given (it imports distributed).
 """
 
@@ -21,7 +22,7 @@ except ImportError:  # one line naming the extra to install (wingflap.extras)
 
     raise MissingExtra("cluster", "distributed", "a sweep on a Dask scheduler") from None
 
-from wingflap.cosim.batches import batches, fmu_hash, run_batch
+from wingflap.cosim.batches import IN_FLIGHT, Batcher, fmu_hash, light, timed_batch
 from wingflap.cosim.scenario import Scenario
 
 
@@ -48,13 +49,6 @@ class FMUDepot(WorkerPlugin):
                 os.replace(tmp, p)
 
 
-def _light(variant: Scenario) -> Scenario:
-    """The variant without its FMUs' parsed modelDescriptions (ModelInfo: most of a
-    pickled variant, and most of the cost of sending it); the worker reads them again,
-    once per FMU (fmi.info.model_info caches them)."""
-    return replace(variant, fmus={k: replace(i, model=None) for k, i in variant.fmus.items()})
-
-
 def _on_worker(variant: Scenario, hashes: dict) -> Scenario:
     """The variant with every FMU path replaced by this worker's copy (and its ModelInfo)."""
     from wingflap.fmi.info import model_info
@@ -68,7 +62,7 @@ def _on_worker(variant: Scenario, hashes: dict) -> Scenario:
 
 
 def _run_batch_remote(batch, hashes):
-    return run_batch([(i, _on_worker(v, hashes)) for i, v in batch])
+    return timed_batch([(i, _on_worker(v, hashes)) for i, v in batch])
 
 
 def run_on_cluster(jobs, scheduler, on_result):
@@ -89,14 +83,28 @@ def run_on_cluster(jobs, scheduler, on_result):
             registered.add(name)
             client._wingflap_depots = registered
         n = max(1, len(client.scheduler_info(n_workers=-1)["workers"]))
-        light = [[(i, _light(v)) for i, v in b] for b in batches(jobs, n)]
-        futures = client.map(_run_batch_remote, light, hashes=hashes, pure=False)
+        batcher = Batcher(jobs, n)
+        running = as_completed(with_results=True)  # gathered as each finishes, not when asked
+        futures = set()
+
+        def submit():
+            batch = batcher.take()
+            if batch:
+                f = client.submit(_run_batch_remote, [(i, light(v)) for i, v in batch], hashes, pure=False)
+                futures.add(f)
+                running.add(f)
+
         try:
-            for f in as_completed(futures):
-                for i, res in f.result():
+            for _ in range(IN_FLIGHT * n):
+                submit()
+            for f, (seconds, batch) in running:
+                futures.discard(f)
+                batcher.measured(seconds, batch)
+                submit()  # the next batch before handling these: no worker waits on the client
+                for i, res in batch:
                     on_result(i, res)
         except BaseException:
-            client.cancel(futures)
+            client.cancel(list(futures))
             raise
     finally:
         if own:

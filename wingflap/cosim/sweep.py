@@ -15,9 +15,10 @@ processes, or on a Dask cluster that shares no file system with the client.
 
 Only the client writes files (wingflap.cosim.outputs into a
 wingflap.results.files.ResultsFolder): a worker never needs to see the
-client's folders.  Runs go to workers in batches (``batches_per_worker``
-per worker), so that dispatch costs little beside runs of a fraction of a
-second.  Runs are deterministic: the three ways give identical numbers.
+client's folders.  Runs go to workers in batches sized by the time their
+runs take (wingflap.cosim.batches.Batcher), so that dispatch costs little
+beside runs of a millisecond and no worker waits long at the end.  Runs are
+deterministic: the three ways give identical numbers.
 
 Ctrl-C or SIGTERM (``Terminated``, raised by the CLI's handler) stops the
 workers at once and raises :class:`Interrupted` after keeping the finished
@@ -117,12 +118,38 @@ def _single_threaded_blas():
 
 
 def _local_runs(jobs, n, on_result):
+    """Run [(index, variant)] in n spawned processes, in batches sized as results come
+    back (batches.Batcher); on_result(index, result) here, per run."""
+    import queue
     from multiprocessing import get_context
 
+    from wingflap.cosim.batches import IN_FLIGHT, Batcher, light, timed_batch
+
+    batcher = Batcher(jobs, n)
+    done = queue.SimpleQueue()  # (seconds, [(index, result)]) or the exception of a batch
     with _single_threaded_blas(), _children_ignore_sigint():
         pool = get_context("spawn").Pool(n)
+
+    def submit() -> int:
+        batch = batcher.take()
+        if batch:
+            args = ([(i, light(v)) for i, v in batch],)
+            pool.apply_async(timed_batch, args, callback=done.put, error_callback=done.put)
+        return 1 if batch else 0
+
     try:
-        for batch in pool.imap_unordered(run_batch, batches(jobs, n)):
+        pending = sum(submit() for _ in range(IN_FLIGHT * n))
+        while pending:
+            try:
+                out = done.get(timeout=0.2)  # a timeout: Ctrl-C and SIGTERM's handler run meanwhile
+            except queue.Empty:
+                continue
+            pending -= 1
+            if isinstance(out, BaseException):
+                raise out
+            seconds, batch = out
+            batcher.measured(seconds, batch)
+            pending += submit()  # the next batch before handling these: no worker waits on the client
             for i, res in batch:
                 on_result(i, res)
         pool.close()
