@@ -182,21 +182,21 @@ def test_ctrl_c_while_a_run_is_written_keeps_whole_runs_only(tmp_path, dist, mon
 def test_workers_are_born_ignoring_ctrl_c():
     """A worker still importing when Ctrl-C reaches the process group must not print a
     traceback (CI caught one): the SIGINT disposition is SIG_IGN from the spawn on."""
-    from multiprocessing import get_context
-
     from wingflap.cosim import sweep
+    from wingflap.cosim.pool import WorkerPool
 
     # pytest started in the background (`make test &`, nohup) inherits SIGINT
     # ignored: give this process the terminal's disposition for the test
     before = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with sweep._children_ignore_sigint():
-            pool = get_context("spawn").Pool(1)
+            pool = WorkerPool(1, signal.getsignal)  # the sweep's own pool (wingflap.cosim.pool)
+        got, todo = [], [([0], signal.SIGINT)]
         try:
-            assert pool.apply(signal.getsignal, (signal.SIGINT,)) == signal.SIG_IGN
+            pool.run(lambda: todo.pop() if todo else None, lambda runs, out: got.append(out))
         finally:
             pool.terminate()
-            pool.join()
+        assert got == [signal.SIG_IGN]
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored here
     finally:
         signal.signal(signal.SIGINT, before)

@@ -163,6 +163,35 @@ def test_a_worker_imports_no_unit_parser():
     assert out.stdout.strip() == "False"
 
 
+def test_worker_pool_runs_reports_errors_and_names_the_runs_of_a_dead_worker():
+    """wingflap.cosim.pool with stdlib targets: every payload once; an exception in a
+    worker raised here with its traceback; a worker that dies (os._exit) is seen at
+    once and the error names its runs and exit code (multiprocessing.Pool would wait
+    for ever)."""
+    from wingflap.cosim.pool import RemoteTraceback, WorkerDied, WorkerPool
+
+    def feeder(payloads):
+        items = iter(payloads)
+        return lambda: next(items, None)
+
+    got = {}
+    pool = WorkerPool(2, abs)
+    pool.run(feeder([([k], -k) for k in range(1, 8)]), lambda runs, out: got.setdefault(runs[0], out))
+    pool.close()
+    assert got == {k: k for k in range(1, 8)}
+
+    pool = WorkerPool(1, int)
+    with pytest.raises(ValueError, match="invalid literal") as e:
+        pool.run(feeder([([0], "12"), ([1], "not a number")]), lambda runs, out: None)
+    pool.terminate()
+    assert isinstance(e.value.__cause__, RemoteTraceback) and "ValueError" in str(e.value.__cause__)
+
+    pool = WorkerPool(1, os._exit)
+    with pytest.raises(WorkerDied, match=r"exit code 3\) while running run\(s\) 5, 6"):
+        pool.run(feeder([([5, 6], 3)]), lambda runs, out: None)
+    pool.terminate()
+
+
 def _wait_for(path, seconds=60):
     deadline = time.time() + seconds
     while time.time() < deadline:

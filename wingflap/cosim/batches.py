@@ -9,18 +9,21 @@ metrics were computed by the run on every communication point.
 Batch sizes (:class:`Batcher`): a sweep's runs take anything from a millisecond
 to minutes, so a batch is sized by the time its runs take, measured on the first
 ones, not by a count: guided self-scheduling (Polychronopoulos & Kuck 1987, as
-OpenMP's ``schedule(guided)``): each new batch takes 1/(IN_FLIGHT x workers) of
+OpenMP's ``schedule(guided)``): each new batch takes 1/(in_flight x workers) of
 the runs not yet handed out, at most TARGET_BATCH_S seconds and MAX_BATCH_BYTES
 of results, so that dispatch (a few ms a batch) is a small share of a long sweep,
 the batches get smaller towards the end (no worker waits on the last big one)
-and the client holds at most IN_FLIGHT x workers batches of results at once.
+and the client holds at most in_flight x workers batches of results at once
+(local processes: one batch per worker, wingflap.cosim.pool; Dask: IN_FLIGHT).
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import math
+import pickle
 import time
 from dataclasses import replace
 
@@ -49,15 +52,22 @@ class Batcher:
     ``measured(seconds, results)`` after each batch: the batch's time in its
     worker and its [(index, RunResult)], which update the cost of one run."""
 
-    def __init__(self, jobs: list, workers: int, target_s: float = TARGET_BATCH_S, max_bytes: int = MAX_BATCH_BYTES):
-        self.jobs, self.workers = list(jobs), max(1, workers)
+    def __init__(
+        self,
+        jobs: list,
+        workers: int,
+        target_s: float = TARGET_BATCH_S,
+        max_bytes: int = MAX_BATCH_BYTES,
+        in_flight: int = IN_FLIGHT,
+    ):
+        self.jobs, self.workers, self.in_flight = list(jobs), max(1, workers), in_flight
         self.target_s, self.max_bytes = target_s, max_bytes
         self.next = 0
         self.runs_measured, self.seconds, self.bytes = 0, 0.0, 0
 
     def take(self) -> list:
         left = len(self.jobs) - self.next
-        size = min(left, max(1, math.ceil(left / (IN_FLIGHT * self.workers))))
+        size = min(left, max(1, math.ceil(left / (self.in_flight * self.workers))))
         if self.runs_measured:
             per_s = self.seconds / self.runs_measured
             per_b = self.bytes / self.runs_measured
@@ -70,9 +80,12 @@ class Batcher:
         return batch
 
     def measured(self, seconds: float, results: list) -> None:
-        self.runs_measured += len(results)
-        self.seconds += seconds
-        self.bytes += sum(r.time.nbytes + r.data.nbytes for _, r in results)
+        """The cost of a run from the latest batch (the first ones carry each worker's
+        start-up: loading the FMUs; an average over all would keep that for long)."""
+        if results:
+            self.runs_measured = len(results)
+            self.seconds = seconds
+            self.bytes = sum(r.time.nbytes + r.data.nbytes for _, r in results)
 
 
 def thin(result, interval):
@@ -95,7 +108,7 @@ def thin(result, interval):
 
 def run_batch(batch):
     """[(index, variant)] -> [(index, RunResult)] (in a worker or here).  A variant
-    sent without its ModelInfo (:func:`light`) gets it back here, once per FMU file."""
+    sent without its ModelInfo (:func:`pack`) gets it back here, once per FMU file."""
     from wingflap.cosim import master
 
     return [(i, thin(master.run(hydrate(v), out_dir=None), v.results.get("record_interval"))) for i, v in batch]
@@ -108,10 +121,89 @@ def timed_batch(batch):
     return time.perf_counter() - t0, out
 
 
-def light(variant):
-    """The variant without its FMUs' parsed modelDescriptions (ModelInfo: most of a
-    pickled variant and of the cost of sending it); run_batch reads them again."""
-    return replace(variant, fmus={k: replace(i, model=None) for k, i in variant.fmus.items()})
+def ship(results: list) -> tuple:
+    """[(index, RunResult)] as one message (in the worker): the batch's histories in one
+    time and one data array, names and units once, each run's metrics beside, not its
+    scenario dict (the client has the variant: :func:`landed` puts it back).  Pickled
+    one by one (two arrays and several dicts each), 350 RunResults cost ~45 us a run
+    here and ~80 us in the client, which on a 2-core machine shares the workers' cores."""
+    if not results:
+        return ("runs", [])
+    first = results[0][1]
+    if any(r.names != first.names or r.units != first.units for _, r in results):
+        return ("runs", results)
+    meta = [(i, r.name, r.label, r.metrics, r.files, r.elapsed_s, len(r.time)) for i, r in results]
+    time_all = np.concatenate([r.time for _, r in results])
+    data_all = np.concatenate([r.data for _, r in results])
+    return ("packed", first.names, first.units, meta, time_all, data_all)
+
+
+def landed(message: tuple, variant_of) -> list:
+    """The [(index, RunResult)] of a :func:`ship` message; variant_of(index): the run's
+    variant here (its scenario dict, with this machine's FMU paths)."""
+    from wingflap.results.run import RunResult
+
+    if message[0] == "runs":
+        return message[1]
+    _, names, units, meta, time_all, data_all = message
+    out, at = [], 0
+    for i, name, label, metrics, files, elapsed, n in meta:
+        # copies, not views: a kept result must not hold its whole batch's arrays
+        t, d = time_all[at : at + n].copy(), data_all[at : at + n].copy()
+        at += n
+        res = RunResult(name, label, t, list(names), d, metrics, variant_of(i).as_dict(), files, elapsed, dict(units))
+        out.append((i, res))
+    return out
+
+
+class _LightPickler(pickle.Pickler):
+    """Pickles a batch with each FMU's ModelInfo as a reference to its file: the parsed
+    modelDescriptions are most of a pickled variant and of the cost of sending it, and
+    a worker reads each file once (wingflap.fmi.info.model_info caches it).  Done in the
+    pickler, not by copying each variant without it: a dataclasses.replace per FMU and
+    variant was the largest cost of the client."""
+
+    def __init__(self, file, paths: dict):
+        super().__init__(file, protocol=pickle.HIGHEST_PROTOCOL)
+        self.paths = paths  # id(ModelInfo) -> its FMU's path
+
+    def persistent_id(self, obj):
+        return self.paths.get(id(obj))
+
+
+class _LightUnpickler(pickle.Unpickler):
+    """Reads what _LightPickler wrote; a ModelInfo from its file (local: the same path),
+    or None with ``models=False`` (a Dask worker puts its own copy of the FMU in)."""
+
+    def __init__(self, file, models: bool = True):
+        super().__init__(file)
+        self.models = models
+
+    def persistent_load(self, path):
+        if not self.models:
+            return None
+        from wingflap.fmi.info import model_info
+
+        return model_info(path)
+
+
+def pack(batch) -> bytes:
+    """[(index, variant)] as bytes, each ModelInfo by reference (see _LightPickler)."""
+    paths = {id(i.model): str(i.path) for _, v in batch for i in v.fmus.values() if i.model is not None}
+    buf = io.BytesIO()
+    _LightPickler(buf, paths).dump(batch)
+    return buf.getvalue()
+
+
+def unpack(data: bytes, models: bool = True) -> list:
+    """The batch of pack(); models=False: every ModelInfo None."""
+    return _LightUnpickler(io.BytesIO(data), models).load()
+
+
+def run_packed(data: bytes):
+    """(seconds, ship(results)) of a packed batch (in a local worker process)."""
+    seconds, results = timed_batch(unpack(data))
+    return seconds, ship(results)
 
 
 def hydrate(variant):

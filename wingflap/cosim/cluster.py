@@ -22,7 +22,7 @@ except ImportError:  # one line naming the extra to install (wingflap.extras)
 
     raise MissingExtra("cluster", "distributed", "a sweep on a Dask scheduler") from None
 
-from wingflap.cosim.batches import IN_FLIGHT, Batcher, fmu_hash, light, timed_batch
+from wingflap.cosim.batches import IN_FLIGHT, Batcher, fmu_hash, landed, pack, ship, timed_batch, unpack
 from wingflap.cosim.scenario import Scenario
 
 
@@ -61,8 +61,11 @@ def _on_worker(variant: Scenario, hashes: dict) -> Scenario:
     return replace(variant, fmus=fmus)
 
 
-def _run_batch_remote(batch, hashes):
-    return timed_batch([(i, _on_worker(v, hashes)) for i, v in batch])
+def _run_batch_remote(data: bytes, hashes):
+    """(seconds, batches.ship(results)) of a packed batch (batches.pack), run on this
+    worker's copies of the FMUs."""
+    seconds, results = timed_batch([(i, _on_worker(v, hashes)) for i, v in unpack(data, models=False)])
+    return seconds, ship(results)
 
 
 def run_on_cluster(jobs, scheduler, on_result):
@@ -90,14 +93,16 @@ def run_on_cluster(jobs, scheduler, on_result):
         def submit():
             batch = batcher.take()
             if batch:
-                f = client.submit(_run_batch_remote, [(i, light(v)) for i, v in batch], hashes, pure=False)
+                f = client.submit(_run_batch_remote, pack(batch), hashes, pure=False)
                 futures.add(f)
                 running.add(f)
 
         try:
             for _ in range(IN_FLIGHT * n):
                 submit()
-            for f, (seconds, batch) in running:
+            variant_of = dict(jobs).__getitem__
+            for f, (seconds, message) in running:
+                batch = landed(message, variant_of)
                 futures.discard(f)
                 batcher.measured(seconds, batch)
                 submit()  # the next batch before handling these: no worker waits on the client

@@ -118,46 +118,33 @@ def _single_threaded_blas():
 
 
 def _local_runs(jobs, n, on_result):
-    """Run [(index, variant)] in n spawned processes, in batches sized as results come
-    back (batches.Batcher); on_result(index, result) here, per run."""
-    import queue
-    from multiprocessing import get_context
+    """Run [(index, variant)] in n spawned processes (wingflap.cosim.pool), in batches
+    sized as results come back (batches.Batcher); on_result(index, result) here, per run."""
+    from wingflap.cosim.batches import Batcher, landed, pack, run_packed
+    from wingflap.cosim.pool import WorkerPool
 
-    from wingflap.cosim.batches import IN_FLIGHT, Batcher, light, timed_batch
+    batcher = Batcher(jobs, n, in_flight=1)
+    variant_of = dict(jobs).__getitem__
 
-    batcher = Batcher(jobs, n)
-    done = queue.SimpleQueue()  # (seconds, [(index, result)]) or the exception of a batch
-    with _single_threaded_blas(), _children_ignore_sigint():
-        pool = get_context("spawn").Pool(n)
-
-    def submit() -> int:
+    def take():
         batch = batcher.take()
-        if batch:
-            args = ([(i, light(v)) for i, v in batch],)
-            pool.apply_async(timed_batch, args, callback=done.put, error_callback=done.put)
-        return 1 if batch else 0
+        return ([i for i, _ in batch], pack(batch)) if batch else None
 
+    def done(_runs, out):
+        seconds, message = out
+        results = landed(message, variant_of)
+        batcher.measured(seconds, results)
+        for i, res in results:
+            on_result(i, res)
+
+    with _single_threaded_blas(), _children_ignore_sigint():
+        pool = WorkerPool(n, run_packed)
     try:
-        pending = sum(submit() for _ in range(IN_FLIGHT * n))
-        while pending:
-            try:
-                out = done.get(timeout=0.2)  # a timeout: Ctrl-C and SIGTERM's handler run meanwhile
-            except queue.Empty:
-                continue
-            pending -= 1
-            if isinstance(out, BaseException):
-                raise out
-            seconds, batch = out
-            batcher.measured(seconds, batch)
-            pending += submit()  # the next batch before handling these: no worker waits on the client
-            for i, res in batch:
-                on_result(i, res)
-        pool.close()
+        pool.run(take, done)
     except BaseException:
         pool.terminate()  # Ctrl-C, SIGTERM or a failed run: stop every worker now
         raise
-    finally:
-        pool.join()
+    pool.close()
 
 
 def _progress(total, desc):

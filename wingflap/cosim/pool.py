@@ -1,0 +1,125 @@
+"""Local worker processes for a sweep: n spawned processes, one pipe each.
+
+Why not multiprocessing.Pool: its worker-handler thread waits on the result pipe
+as a wake-up sentinel without reading it (CPython Lib/multiprocessing/pool.py,
+``_get_sentinels``), so while a batch's results (megabytes) are in the pipe it spins
+and takes the GIL from the thread reading them: 2.1 s of client CPU for the 10,000
+results of bench_sweep.py, on a 2-core machine a fifth of what the workers had. And a
+worker killed in the middle of a task leaves Pool waiting for ever.  Why not
+concurrent.futures.ProcessPoolExecutor: before Python 3.14 it cannot stop a running
+worker (Ctrl-C must stop a sweep at once) except through its private ``_processes``.
+
+Here each worker has its own pipe and one batch at a time: the client waits on every
+pipe and every process at once (multiprocessing.connection.wait), so a worker that
+dies is seen at once and named with the runs it had.
+"""
+
+from __future__ import annotations
+
+import traceback
+from multiprocessing import get_context
+from multiprocessing.connection import wait
+
+
+class WorkerDied(RuntimeError):
+    """A worker process ended (killed, or its FMU crashed it) while it had runs."""
+
+
+class RemoteTraceback(Exception):
+    """The traceback of an exception raised in a worker (its __cause__ when raised here)."""
+
+    def __str__(self):
+        return self.args[0]
+
+
+def _serve(conn, target):
+    """A worker's loop: target(batch) for each batch received; None or a closed pipe ends it."""
+    while True:
+        try:
+            batch = conn.recv()
+        except (EOFError, OSError):
+            return
+        if batch is None:
+            return
+        try:
+            out = ("ok", target(batch))
+        except Exception as e:
+            text = "".join(traceback.format_exception(e))
+            try:
+                conn.send(("error", e, text))
+                continue
+            except Exception:  # an exception that does not pickle: its text
+                out = ("error", RuntimeError(f"{type(e).__name__}: {e}"), text)
+        conn.send(out)
+
+
+class WorkerPool:
+    """n spawned processes running ``target(batch)``; see the module docstring.
+
+    ``run(take, done)``: ``take()`` gives the next (runs, payload) to send, runs the
+    indices it holds (named if its worker dies), or None when there is none;
+    ``done(runs, target(payload))`` in the order they finish; an exception in a
+    worker is raised here (its remote traceback as __cause__)."""
+
+    def __init__(self, n: int, target):
+        ctx = get_context("spawn")
+        self.workers = []
+        for _ in range(n):
+            mine, theirs = ctx.Pipe()
+            p = ctx.Process(target=_serve, args=(theirs, target), daemon=True)
+            p.start()
+            theirs.close()
+            self.workers.append((p, mine))
+
+    def run(self, take, done) -> None:
+        busy = {}  # connection -> (process, the runs it has)
+        for p, conn in self.workers:
+            nxt = take()
+            if nxt is None:
+                break
+            conn.send(nxt[1])
+            busy[conn] = (p, nxt[0])
+        while busy:
+            ready = wait([*busy, *(p.sentinel for p, _ in busy.values())])
+            for conn in [c for c in busy if c in ready]:
+                p, runs = busy.pop(conn)
+                try:
+                    kind, *out = conn.recv()
+                except (EOFError, OSError):
+                    raise WorkerDied(self._died(p, runs)) from None
+                if kind == "error":
+                    raise out[0] from RemoteTraceback(out[1])
+                nxt = take()  # the next batch first: the worker waits on nothing here
+                if nxt is not None:
+                    conn.send(nxt[1])
+                    busy[conn] = (p, nxt[0])
+                done(runs, out[0])
+            for conn, (p, runs) in list(busy.items()):
+                if p.sentinel in ready and not conn.poll():
+                    raise WorkerDied(self._died(p, runs))
+
+    @staticmethod
+    def _died(p, runs) -> str:
+        p.join(1)
+        shown = ", ".join(map(str, runs[:8])) + (f" ... ({len(runs)} runs)" if len(runs) > 8 else "")
+        return f"a worker process ended (exit code {p.exitcode}) while running run(s) {shown}"
+
+    def close(self) -> None:
+        """Let every worker finish and end."""
+        for _p, conn in self.workers:
+            try:
+                conn.send(None)
+            except OSError:
+                pass
+        for p, conn in self.workers:
+            p.join()
+            conn.close()
+
+    def terminate(self) -> None:
+        """Stop every worker now (Ctrl-C, SIGTERM, a failed run)."""
+        for p, _ in self.workers:
+            if p.is_alive():
+                p.terminate()
+        for p, conn in self.workers:
+            p.join()
+            conn.close()
