@@ -25,11 +25,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-from bench_peers import cpu_model  # noqa: E402
-from bench_sweep import rss_mib, sweep_toml  # noqa: E402
-
-import wingflap  # noqa: E402
-from wingflap.cosim import scenario, sweep  # noqa: E402
+from bench_sweep import rss_mib, sweep_toml  # noqa: E402  (light: a spawned worker imports this file again)
 
 
 def folder_mib(path: Path) -> float:
@@ -42,6 +38,11 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--record-interval", type=int, default=None, help="keep every N-th step")
     args = ap.parse_args(argv)
+    from bench_peers import cpu_model
+
+    import wingflap
+    from wingflap.cosim import scenario, sweep
+
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         from wingflap.fmus import native as build_native

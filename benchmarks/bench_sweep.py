@@ -1,15 +1,18 @@
-"""A sweep of --runs short runs (default 2,000 speeds, 0.5 s at 1 ms) three ways: serial,
+"""A sweep of --runs short runs (default 10,000 speeds, 0.5 s at 1 ms) three ways: serial,
 local processes, a Dask LocalCluster; each as a fraction of this machine's own ceiling.
 
 The sweep: the closed loop plant + LQR + blast (as benchmarks/bench_peers.py) at --runs
 speeds from 0.8 to 1.1 V_F, through wingflap.cosim.sweep.run_variants (the code `wingflap
 run` uses) with keep=False and an on_result that keeps only a digest of each run (what the
 Parquet store does: the client holds no histories), nothing written to disk.  Runs go in
-batches (wingflap.cosim.batches: at most MAX_BATCH runs each).
+batches sized by their measured time (wingflap.cosim.batches.Batcher: guided
+self-scheduling, at most TARGET_BATCH_S of work each).
 
-The ceiling: --workers warm processes (imports and FMUs loaded) each running the same runs
-at once, no dispatch: (one alone) / (slowest of the parallel copies) is the share of linear
-speedup this machine gives now (a shared or throttled VM gives less than its core count).
+The ceiling: --workers warm processes (imports and FMUs loaded) each running the same
+--ceiling-runs runs at once, no dispatch: (one alone) / (slowest of the parallel copies) is
+the share of linear speedup this machine gives now (a shared or throttled VM gives less than
+its core count).  It is measured before, between and after the two parallel ways, and each
+way is compared with the mean of the two measurements beside it (other load drifts).
 Printed per way: wall time, speedup over serial, efficiency = speedup / workers, that as a
 fraction of the ceiling (targets: local processes and Dask each >= 90 %), runs per second
 per core, and the client's RSS at every 10 % of the runs (flat: bounded memory).  The
@@ -17,7 +20,7 @@ process pool is spawned by the timed call (its start-up is part of the cost, as 
 user); the Dask cluster is started once, its first sweep (cold workers) and a second one
 (steady state) both shown.  Other load on the machine shows in the load average printed.
 
-Usage: python benchmarks/bench_sweep.py [--runs 2000] [--stop 0.5] [--workers N]
+Usage: python benchmarks/bench_sweep.py [--runs 10000] [--stop 0.5] [--workers N] [--ceiling-runs 1000]
 """
 
 from __future__ import annotations
@@ -34,10 +37,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
-
-from bench_peers import cpu_model  # noqa: E402
-
-from wingflap.cosim import scenario, sweep  # noqa: E402
+# Nothing more is imported at the top: a spawned worker imports this file again (as
+# __mp_main__), and bench_peers' imports (SSP export, physics) cost each worker 0.4 s that
+# `wingflap run`'s workers do not pay (its main module imports almost nothing).
 
 
 def sweep_toml(stop: float, runs: int) -> str:
@@ -85,6 +87,8 @@ def digest_runs(variants, **kw):
     RSS (MiB) at every 10 % of the arrivals. -> (wall s, {index: digest}, [(done, MiB)], elapsed)"""
     import hashlib
 
+    from wingflap.cosim import sweep
+
     digests, rss, inside = {}, [(0, rss_mib())], []
     step = max(1, len(variants) // 10)
 
@@ -101,13 +105,16 @@ def digest_runs(variants, **kw):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=2000)
+    ap.add_argument("--runs", type=int, default=10_000)
     ap.add_argument("--stop", type=float, default=0.5, help="s per run (1 ms steps)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--ceiling-runs", type=int, default=1000, help="runs per process of each ceiling measurement")
     args = ap.parse_args(argv)
+    from bench_peers import cpu_model
     from distributed import Client, LocalCluster
 
-    from wingflap.cosim.batches import MAX_BATCH
+    from wingflap.cosim import scenario
+    from wingflap.cosim.batches import TARGET_BATCH_S
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -120,15 +127,16 @@ def main(argv=None) -> int:
         t_load, sc = timed(lambda: scenario.load(path, dist=dist))
         variants = sc.variants()
         load0 = os.getloadavg()[0]
-        per = max(1, min(len(variants), 400) // args.workers)
-        ceilings = [machine_ceiling(variants[:per], args.workers)]  # before and after the ways:
-        ways = {}  # other load drifts meanwhile
+        per = max(1, min(len(variants), args.ceiling_runs))
+        ways = {}
         ways["serial (1 process)"] = (1, *digest_runs(variants, workers=1, desc="serial"), os.getloadavg()[0])
+        ceilings = [machine_ceiling(variants[:per], args.workers)]
         ways[f"local processes ({args.workers})"] = (
             args.workers,
             *digest_runs(variants, workers=args.workers, desc="processes"),
             os.getloadavg()[0],
         )
+        ceilings.append(machine_ceiling(variants[:per], args.workers))
         t_start, cluster = timed(
             lambda: LocalCluster(
                 n_workers=args.workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
@@ -150,14 +158,16 @@ def main(argv=None) -> int:
             client.close()
             cluster.close()
         ceilings.append(machine_ceiling(variants[:per], args.workers))
-        ceiling = tuple(float(np.mean([c[k] for c in ceilings])) for k in range(3))
 
+    # each way against the ceilings measured just before and after it
+    beside = {"serial (1 process)": (0, 1), f"local processes ({args.workers})": (0, 1)}
+    beside.update({k: (1, 2) for k in ways if k.startswith("dask")})
     serial = ways["serial (1 process)"]
     identical = all(w[2] == serial[2] for w in ways.values())
     t_serial = serial[1]
     print(
         f"Sweep of {args.runs} speeds (0.8 .. 1.1 V_F), plant + LQR + blast, {args.stop:g} s at 1 ms "
-        f"({round(args.stop / 1e-3)} steps per run), batches of at most {MAX_BATCH} runs"
+        f"({round(args.stop / 1e-3)} steps per run), batches sized by time (at most {TARGET_BATCH_S:g} s each)"
     )
     print(
         f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
@@ -168,27 +178,31 @@ def main(argv=None) -> int:
         f"LocalCluster start: {t_start:.2f} s (not in the dask times)"
     )
     print(
-        f"machine ceiling: {args.workers} warm processes each running the same {per} runs at once take "
-        f"{ceiling[2]:.2f} s, one alone {ceiling[1]:.2f} s: {ceiling[0]:.0%} of linear (the mean of before "
-        f"the ways, {ceilings[0][0]:.0%}, and after them, {ceilings[1][0]:.0%})\n"
+        f"machine ceiling: {args.workers} warm processes each running the same {per} runs at once, against one "
+        "alone: "
+        + ", ".join(f"{c[0]:.0%} of linear ({c[2]:.2f} s vs {c[1]:.2f} s)" for c in ceilings)
+        + " (before the processes, between them and dask, after dask)\n"
     )
     print(
         f"{'way':<34} {'wall s':>8} {'speedup':>8} {'efficiency':>11} {'of ceiling':>11} {'runs/s/core':>12} "
         f"{'run s':>7} {'load avg':>9}"
     )
     frac = {}
-    ceiling_rate = args.workers * per / ceiling[2]  # runs/s of warm processes, no dispatch
     for name, (workers, t, _d, _rss, inside, la) in ways.items():
+        a, b = beside[name]
+        alone = np.mean([ceilings[a][1], ceilings[b][1]])
+        together = np.mean([ceilings[a][2], ceilings[b][2]])
+        rate = workers * per / together if workers > 1 else per / alone  # runs/s with no dispatch
         speedup = t_serial / t
-        frac[name] = (args.runs / t) / (ceiling_rate if workers > 1 else per / ceiling[1])
+        frac[name] = (args.runs / t) / rate
         print(
             f"{name:<34} {t:8.2f} {speedup:8.2f} {speedup / workers:10.0%} {frac[name]:10.0%} "
             f"{args.runs / t / workers:12.1f} {np.mean(inside):7.4f} {la:9.2f}"
         )
     print(
-        "of ceiling: runs/s over those of the warm processes running at once with no dispatch "
-        "(serial: over one warm process alone)\nrun s: mean time of one run measured inside its process "
-        "(grows when cores are contended)"
+        "of ceiling: runs/s over those of the warm processes running at once with no dispatch, measured "
+        "before and after the way (serial: over one warm process alone)\nrun s: mean time of one run "
+        "measured inside its process (grows when cores are contended)"
     )
     print(f"\nserial, processes and dask results identical (sha256 of every run's data): {identical}")
     print("client RSS (MiB) at every 10 % of the runs:")

@@ -19,6 +19,7 @@ and the client holds at most in_flight x workers batches of results at once
 
 from __future__ import annotations
 
+import copyreg
 import hashlib
 import io
 import json
@@ -156,48 +157,33 @@ def landed(message: tuple, variant_of) -> list:
     return out
 
 
-class _LightPickler(pickle.Pickler):
-    """Pickles a batch with each FMU's ModelInfo as a reference to its file: the parsed
-    modelDescriptions are most of a pickled variant and of the cost of sending it, and
-    a worker reads each file once (wingflap.fmi.info.model_info caches it).  Done in the
-    pickler, not by copying each variant without it: a dataclasses.replace per FMU and
-    variant was the largest cost of the client."""
-
-    def __init__(self, file, paths: dict):
-        super().__init__(file, protocol=pickle.HIGHEST_PROTOCOL)
-        self.paths = paths  # id(ModelInfo) -> its FMU's path
-
-    def persistent_id(self, obj):
-        return self.paths.get(id(obj))
+def _none():
+    return None
 
 
-class _LightUnpickler(pickle.Unpickler):
-    """Reads what _LightPickler wrote; a ModelInfo from its file (local: the same path),
-    or None with ``models=False`` (a Dask worker puts its own copy of the FMU in)."""
+def pack(batch, models: bool = True) -> bytes:
+    """[(index, variant)] as bytes with each FMU's ModelInfo as a reference to its file
+    (models=False: as None, for a Dask worker, which puts its own copy of the FMU in).
+    The parsed modelDescriptions are most of a pickled variant and of the cost of
+    sending it; a worker reads each file once (wingflap.fmi.info.model_info caches it).
+    Done in the pickler's dispatch_table (looked up in C, per ModelInfo only), not by
+    copying every variant without it (a dataclasses.replace per FMU and variant, the
+    client's largest cost) nor by persistent_id (a Python call per object pickled:
+    39 us a variant, against 9 us)."""
+    from wingflap.fmi.info import ModelInfo, model_info
 
-    def __init__(self, file, models: bool = True):
-        super().__init__(file)
-        self.models = models
-
-    def persistent_load(self, path):
-        if not self.models:
-            return None
-        from wingflap.fmi.info import model_info
-
-        return model_info(path)
-
-
-def pack(batch) -> bytes:
-    """[(index, variant)] as bytes, each ModelInfo by reference (see _LightPickler)."""
     paths = {id(i.model): str(i.path) for _, v in batch for i in v.fmus.values() if i.model is not None}
     buf = io.BytesIO()
-    _LightPickler(buf, paths).dump(batch)
+    pickler = pickle.Pickler(buf, protocol=pickle.HIGHEST_PROTOCOL)
+    pickler.dispatch_table = copyreg.dispatch_table.copy()
+    pickler.dispatch_table[ModelInfo] = (lambda m: (model_info, (paths[id(m)],))) if models else (lambda m: (_none, ()))
+    pickler.dump(batch)
     return buf.getvalue()
 
 
-def unpack(data: bytes, models: bool = True) -> list:
-    """The batch of pack(); models=False: every ModelInfo None."""
-    return _LightUnpickler(io.BytesIO(data), models).load()
+def unpack(data: bytes) -> list:
+    """The batch of pack()."""
+    return pickle.loads(data)
 
 
 def run_packed(data: bytes):

@@ -64,7 +64,7 @@ def _on_worker(variant: Scenario, hashes: dict) -> Scenario:
 def _run_batch_remote(data: bytes, hashes):
     """(seconds, batches.ship(results)) of a packed batch (batches.pack), run on this
     worker's copies of the FMUs."""
-    seconds, results = timed_batch([(i, _on_worker(v, hashes)) for i, v in unpack(data, models=False)])
+    seconds, results = timed_batch([(i, _on_worker(v, hashes)) for i, v in unpack(data)])
     return seconds, ship(results)
 
 
@@ -93,7 +93,7 @@ def run_on_cluster(jobs, scheduler, on_result):
         def submit():
             batch = batcher.take()
             if batch:
-                f = client.submit(_run_batch_remote, pack(batch), hashes, pure=False)
+                f = client.submit(_run_batch_remote, pack(batch, models=False), hashes, pure=False)
                 futures.add(f)
                 running.add(f)
 

@@ -33,7 +33,14 @@ class RemoteTraceback(Exception):
 
 
 def _serve(conn, target):
-    """A worker's loop: target(batch) for each batch received; None or a closed pipe ends it."""
+    """A worker's loop: target(batch) for each batch received; None or a closed pipe ends it.
+
+    After the first batch (which imports what the runs need) the objects alive are moved
+    out of the cyclic garbage collector's way (gc.freeze): they live as long as the
+    process, and each full collection walked them all again while a batch's results grew."""
+    import gc
+
+    first = True
     while True:
         try:
             batch = conn.recv()
@@ -51,6 +58,11 @@ def _serve(conn, target):
             except Exception:  # an exception that does not pickle: its text
                 out = ("error", RuntimeError(f"{type(e).__name__}: {e}"), text)
         conn.send(out)
+        if first:
+            del out
+            gc.collect()
+            gc.freeze()
+            first = False
 
 
 class WorkerPool:

@@ -117,6 +117,24 @@ def _single_threaded_blas():
                 os.environ.pop(k, None)
 
 
+@contextmanager
+def _objects_frozen():
+    """The objects alive when the runs start (the sweep's variants, ~60 a run) kept out of
+    the cyclic garbage collector's way until they end (gc.freeze / gc.unfreeze): every
+    full collection, triggered by the objects each arriving result makes, walked all of
+    them (half of the client's cost of taking in a result with 2,000 variants alive)."""
+    import gc
+
+    if gc.get_freeze_count():  # the caller froze objects itself: unfreeze would undo that
+        yield
+        return
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
 def _local_runs(jobs, n, on_result):
     """Run [(index, variant)] in n spawned processes (wingflap.cosim.pool), in batches
     sized as results come back (batches.Batcher); on_result(index, result) here, per run."""
@@ -185,17 +203,18 @@ def run_variants(
             on_result(i, res)
 
     try:
-        n = min(workers or os.cpu_count() or 1, len(jobs))
-        if scheduler:
-            from wingflap.cosim.cluster import run_on_cluster
+        with _objects_frozen():
+            n = min(workers or os.cpu_count() or 1, len(jobs))
+            if scheduler:
+                from wingflap.cosim.cluster import run_on_cluster
 
-            run_on_cluster(jobs, scheduler, arrived)
-        elif n > 1:
-            _local_runs(jobs, n, arrived)
-        else:
-            for batch in batches(jobs, 1):
-                for i, res in run_batch(batch):
-                    arrived(i, res)
+                run_on_cluster(jobs, scheduler, arrived)
+            elif n > 1:
+                _local_runs(jobs, n, arrived)
+            else:
+                for batch in batches(jobs, 1):
+                    for i, res in run_batch(batch):
+                        arrived(i, res)
     finally:
         bar.close()
     return results
