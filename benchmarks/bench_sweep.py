@@ -13,6 +13,9 @@ The ceiling: --workers warm processes (imports and FMUs loaded) each running the
 the share of linear speedup this machine gives now (a shared or throttled VM gives less than
 its core count).  It is measured before, between and after the two parallel ways, and each
 way is compared with the mean of the two measurements beside it (other load drifts).
+All of it is repeated --repeat times (the machine's noise is large: a ceiling measured
+twice a minute apart differed by 20 %); the table shows the first, the targets are
+judged on the medians.
 Printed per way: wall time, speedup over serial, efficiency = speedup / workers, that as a
 fraction of the ceiling (targets: local processes and Dask each >= 90 %), runs per second
 per core, and the client's RSS at every 10 % of the runs (flat: bounded memory).  The
@@ -21,6 +24,7 @@ user); the Dask cluster is started once, its first sweep (cold workers) and a se
 (steady state) both shown.  Other load on the machine shows in the load average printed.
 
 Usage: python benchmarks/bench_sweep.py [--runs 10000] [--stop 0.5] [--workers N] [--ceiling-runs 1000]
+       [--repeat 3]
 """
 
 from __future__ import annotations
@@ -103,15 +107,64 @@ def digest_runs(variants, **kw):
     return time.perf_counter() - t0, digests, rss, inside
 
 
+def repetition(variants, per: int, workers: int, with_serial: bool):
+    """One measurement of every way, each between two ceiling measurements:
+    -> (ways {name: (workers, wall s, digests, rss, run times, load)}, [3 ceilings], cluster start s)."""
+    from distributed import Client, LocalCluster
+
+    ways = {}
+    if with_serial:
+        ways["serial (1 process)"] = (1, *digest_runs(variants, workers=1, desc="serial"), os.getloadavg()[0])
+    ceilings = [machine_ceiling(variants[:per], workers)]
+    ways[f"local processes ({workers})"] = (
+        workers,
+        *digest_runs(variants, workers=workers, desc="processes"),
+        os.getloadavg()[0],
+    )
+    ceilings.append(machine_ceiling(variants[:per], workers))
+    t_start, cluster = timed(
+        lambda: LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        )
+    )
+    client = Client(cluster)
+    try:
+        ways["dask, first sweep on new workers"] = (
+            workers,
+            *digest_runs(variants, scheduler=client, desc="dask, cold"),
+            os.getloadavg()[0],
+        )
+        ways[f"dask LocalCluster ({workers} workers)"] = (
+            workers,
+            *digest_runs(variants, scheduler=client, desc="dask"),
+            os.getloadavg()[0],
+        )
+    finally:
+        client.close()
+        cluster.close()
+    ceilings.append(machine_ceiling(variants[:per], workers))
+    return ways, ceilings, t_start
+
+
+def of_ceiling(name: str, runs: int, wall: float, workers: int, ceilings: list, per: int) -> float:
+    """runs/s of a way over those of the warm processes with no dispatch, measured just
+    before and after it (serial: over one warm process alone)."""
+    a, b = (1, 2) if name.startswith("dask") else (0, 1)
+    alone = np.mean([ceilings[a][1], ceilings[b][1]])
+    together = np.mean([ceilings[a][2], ceilings[b][2]])
+    rate = workers * per / together if workers > 1 else per / alone
+    return (runs / wall) / rate
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=10_000)
     ap.add_argument("--stop", type=float, default=0.5, help="s per run (1 ms steps)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--ceiling-runs", type=int, default=1000, help="runs per process of each ceiling measurement")
+    ap.add_argument("--repeat", type=int, default=3, help="measurements of every way (the targets use the median)")
     args = ap.parse_args(argv)
     from bench_peers import cpu_model
-    from distributed import Client, LocalCluster
 
     from wingflap.cosim import scenario
     from wingflap.cosim.batches import TARGET_BATCH_S
@@ -128,40 +181,9 @@ def main(argv=None) -> int:
         variants = sc.variants()
         load0 = os.getloadavg()[0]
         per = max(1, min(len(variants), args.ceiling_runs))
-        ways = {}
-        ways["serial (1 process)"] = (1, *digest_runs(variants, workers=1, desc="serial"), os.getloadavg()[0])
-        ceilings = [machine_ceiling(variants[:per], args.workers)]
-        ways[f"local processes ({args.workers})"] = (
-            args.workers,
-            *digest_runs(variants, workers=args.workers, desc="processes"),
-            os.getloadavg()[0],
-        )
-        ceilings.append(machine_ceiling(variants[:per], args.workers))
-        t_start, cluster = timed(
-            lambda: LocalCluster(
-                n_workers=args.workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-            )
-        )
-        client = Client(cluster)
-        try:
-            ways["dask, first sweep on new workers"] = (
-                args.workers,
-                *digest_runs(variants, scheduler=client, desc="dask, cold"),
-                os.getloadavg()[0],
-            )
-            ways[f"dask LocalCluster ({args.workers} workers)"] = (
-                args.workers,
-                *digest_runs(variants, scheduler=client, desc="dask"),
-                os.getloadavg()[0],
-            )
-        finally:
-            client.close()
-            cluster.close()
-        ceilings.append(machine_ceiling(variants[:per], args.workers))
+        reps = [repetition(variants, per, args.workers, with_serial=(k == 0)) for k in range(args.repeat)]
+    ways, ceilings, t_start = reps[0]
 
-    # each way against the ceilings measured just before and after it
-    beside = {"serial (1 process)": (0, 1), f"local processes ({args.workers})": (0, 1)}
-    beside.update({k: (1, 2) for k in ways if k.startswith("dask")})
     serial = ways["serial (1 process)"]
     identical = all(w[2] == serial[2] for w in ways.values())
     t_serial = serial[1]
@@ -189,12 +211,8 @@ def main(argv=None) -> int:
     )
     frac = {}
     for name, (workers, t, _d, _rss, inside, la) in ways.items():
-        a, b = beside[name]
-        alone = np.mean([ceilings[a][1], ceilings[b][1]])
-        together = np.mean([ceilings[a][2], ceilings[b][2]])
-        rate = workers * per / together if workers > 1 else per / alone  # runs/s with no dispatch
         speedup = t_serial / t
-        frac[name] = (args.runs / t) / rate
+        frac[name] = of_ceiling(name, args.runs, t, workers, ceilings, per)
         print(
             f"{name:<34} {t:8.2f} {speedup:8.2f} {speedup / workers:10.0%} {frac[name]:10.0%} "
             f"{args.runs / t / workers:12.1f} {np.mean(inside):7.4f} {la:9.2f}"
@@ -210,12 +228,19 @@ def main(argv=None) -> int:
         print(f"  {name:<34} " + " ".join(f"{m:.0f}" for _, m in rss))
     p_key = f"local processes ({args.workers})"
     d_key = f"dask LocalCluster ({args.workers} workers)"
-    ok = frac[p_key] >= 0.9 and frac[d_key] >= 0.9
+    c_key = "dask, first sweep on new workers"
+    fr = {k: [of_ceiling(k, args.runs, w[k][1], w[k][0], c, per) for w, c, _ in reps] for k in (p_key, d_key, c_key)}
+    print(f"\nof ceiling in each of {args.repeat} measurements (each way between its own two ceilings):")
+    for k, v in fr.items():
+        print(f"  {k:<34} " + " ".join(f"{x:.0%}" for x in v) + f"   median {np.median(v):.0%}")
+    identical = identical and all(w[k][2] == serial[2] for w, _c, _t in reps for k in w)
+    med = {k: float(np.median(v)) for k, v in fr.items()}
+    ok = med[p_key] >= 0.9 and med[d_key] >= 0.9
     print(
-        f"targets (>= 90 % of the machine's ceiling): processes {frac[p_key]:.0%} "
-        f"{'met' if frac[p_key] >= 0.9 else 'MISSED'}, dask {frac[d_key]:.0%} "
-        f"{'met' if frac[d_key] >= 0.9 else 'MISSED'} (dask's first sweep on new workers "
-        f"{frac['dask, first sweep on new workers']:.0%})"
+        f"targets (median >= 90 % of the machine's ceiling): processes {med[p_key]:.0%} "
+        f"{'met' if med[p_key] >= 0.9 else 'MISSED'}, dask {med[d_key]:.0%} "
+        f"{'met' if med[d_key] >= 0.9 else 'MISSED'} (dask's first sweep on new workers {med[c_key]:.0%}); "
+        f"results identical in every measurement: {identical}"
     )
     return 0 if identical and ok else 1
 
