@@ -155,12 +155,19 @@ def test_batcher_sizes_batches_by_measured_time_and_shrinks_them_at_the_end():
     assert len(big.take()) == batches_mod.MAX_BATCH_BYTES // (1 << 20)
 
 
-def test_a_worker_imports_no_unit_parser():
-    """A sweep worker runs concrete SI variants: importing what run_batch needs must not
-    import pint (its import and registry were half of a spawned worker's start-up)."""
-    code = "import sys, wingflap.cosim.batches, wingflap.cosim.master; print('pint' in sys.modules)"
+def test_a_worker_imports_no_unit_parser_and_no_format_checker(sc, tmp_path):
+    """A sweep worker runs concrete SI variants: unpacking a batch and running it must not
+    import pint (its import and registry were half of a spawned worker's start-up) nor
+    pydantic (the scenario format's checker: another 0.2 s), in a fresh process."""
+    batch = tmp_path / "batch.bin"
+    batch.write_bytes(batches_mod.pack(list(enumerate(sc.variants()))[:2]))
+    code = (
+        "import sys; from wingflap.cosim import batches; "
+        f"out = batches.run_packed(open({str(batch)!r}, 'rb').read()); "
+        "print(len(out[1][3]), 'pint' in sys.modules, 'pydantic' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
+    assert out.stdout.split() == ["2", "False", "False"]
 
 
 def test_worker_pool_runs_reports_errors_and_names_the_runs_of_a_dead_worker():

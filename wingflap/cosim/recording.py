@@ -4,8 +4,12 @@ checked against its FMUs' variables: every error names the file and key.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from wingflap import units as _units
-from wingflap.cosim import format as _fmt
+
+if TYPE_CHECKING:  # annotations only: pydantic is not on a sweep worker's path
+    from wingflap.cosim import format as _fmt
 from wingflap.cosim.targets import ScenarioError, closest, split_name
 
 _closest = closest

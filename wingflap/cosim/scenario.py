@@ -36,8 +36,6 @@ import numpy as np
 
 from wingflap import units as _units
 from wingflap.cosim import designs as _designs
-from wingflap.cosim import format as _fmt
-from wingflap.cosim import parse as _parse
 from wingflap.cosim import variants as _variants
 from wingflap.cosim.designs import Sweep
 from wingflap.cosim.recording import metric_settings, plot_settings, recorded, variable
@@ -62,7 +60,6 @@ from wingflap.fmi.info import (  # noqa: F401
     model_info,
 )
 
-ALGORITHMS = _fmt.ALGORITHMS
 _closest = closest
 _settable = settable
 _targets = targets
@@ -288,6 +285,8 @@ def from_dict(
         data = dict(data, master=dict(data.get("master", {}), **master_over))
         if "step" in master_over:
             data["master"].pop("steps", None)
+    from wingflap.cosim import parse as _parse  # pydantic: not on a sweep worker's path
+
     try:
         spec = _parse.parse(data)
     except _parse.FormatError as e:
@@ -445,3 +444,11 @@ def _cases(file, specs, fmus) -> list:
             _targets(file, f"{key}.parameters.{k}", {n: f for n, f in fmus.items() if n not in c.remove}, k)
         out.append(Case(c.label, dict(c.parameters), tuple(c.remove)))
     return out
+
+
+def __getattr__(name):  # ALGORITHMS stays importable from here without importing pydantic
+    if name == "ALGORITHMS":
+        from wingflap.cosim.format import ALGORITHMS
+
+        return ALGORITHMS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

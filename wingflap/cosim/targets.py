@@ -8,8 +8,6 @@ sets, with the closest known name when there is none.
 
 from __future__ import annotations
 
-from wingflap.cosim import format as _fmt
-
 PLANT_MODEL = "WingFlap"
 SETTABLE = ("parameter", "input")
 DICT_FILE = "<dict>"  # the "file" of a scenario built in Python
@@ -25,6 +23,8 @@ class ScenarioError(ValueError):
 
 
 def closest(name: str, names) -> str:
+    from wingflap.cosim import format as _fmt  # pydantic: not on a sweep worker's path
+
     return _fmt.closest(name, names)
 
 

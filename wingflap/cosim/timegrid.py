@@ -5,10 +5,12 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from wingflap.cosim import format as _fmt
+if TYPE_CHECKING:  # annotations only: pydantic is not on a sweep worker's path
+    from wingflap.cosim import format as _fmt
 from wingflap.cosim.targets import ScenarioError
 
 

@@ -15,7 +15,6 @@ from dataclasses import replace
 from functools import lru_cache
 
 from wingflap import units as _units
-from wingflap.cosim import format as _fmt
 from wingflap.cosim.targets import (
     PLANT_MODEL,
     ScenarioError,
@@ -133,6 +132,8 @@ def variant(sc, case, point) -> object:
     for name, raw in steps.items():  # a swept communication step (multi-rate): checked as [fmu.X] step
         inst = split_name(name)[0]
         try:
+            from wingflap.cosim import format as _fmt  # pydantic: not on a sweep worker's path
+
             h = _fmt._seconds(raw)
         except ValueError as e:
             raise ScenarioError(file, f"sweep.parameters.{name}", str(e)) from None
