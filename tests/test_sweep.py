@@ -170,6 +170,35 @@ def test_a_worker_imports_no_unit_parser_and_no_format_checker(sc, tmp_path):
     assert out.stdout.split() == ["2", "False", "False"]
 
 
+def test_worker_pool_moves_arrays_out_of_band_bit_for_bit_and_a_cut_message_is_an_eof():
+    """Results cross the pool's pipe as a pickle with the arrays' bytes beside it
+    (pool.send / pool.receive): arrays far larger than a socket buffer, of several
+    dtypes, come back equal to numpy's own result here, and a peer that ends in the
+    middle of a message is an EOFError (which the pool reports as a dead worker)."""
+    import pickle
+    from multiprocessing import Pipe
+
+    from wingflap.cosim import pool as pool_mod
+
+    rng = np.random.default_rng(7)
+    payloads = [rng.standard_normal((40_000, 25)), rng.integers(-9, 9, 3_000_000, dtype=np.int16), np.arange(5.0)]
+    got = {}
+    pool = pool_mod.WorkerPool(2, np.negative)
+    items = iter([([k], a) for k, a in enumerate(payloads)])
+    pool.run(lambda: next(items, None), lambda runs, out: got.setdefault(runs[0], out))
+    pool.close()
+    for k, a in enumerate(payloads):
+        assert got[k].dtype == a.dtype and np.array_equal(got[k], -a)
+
+    mine, theirs = Pipe()
+    head = pickle.dumps(np.zeros(100), protocol=5, buffer_callback=lambda b: None)
+    theirs.send_bytes(pickle.dumps((head, [800]), protocol=5))
+    theirs.send_bytes(b"x" * 10)  # 14 of the 800 bytes announced, then the end
+    theirs.close()
+    with pytest.raises(EOFError):
+        pool_mod.receive(mine)
+
+
 def test_worker_pool_runs_reports_errors_and_names_the_runs_of_a_dead_worker():
     """wingflap.cosim.pool with stdlib targets: every payload once; an exception in a
     worker raised here with its traceback; a worker that dies (os._exit) is seen at

@@ -12,10 +12,19 @@ worker (Ctrl-C must stop a sweep at once) except through its private ``_processe
 Here each worker has its own pipe and one batch at a time: the client waits on every
 pipe and every process at once (multiprocessing.connection.wait), so a worker that
 dies is seen at once and named with the runs it had.
+
+A result crosses the pipe as a pickle with its arrays out of band (pickle protocol 5,
+PEP 574): the small pickle as a message, then each array's bytes written from its own
+memory and read straight into a new array here (:func:`send`, :func:`receive`).
+Connection.send/recv pickle a 6 MB batch in band, read it in chunks into a BytesIO and
+copy it again when unpickling: ~0.3 s of the client's CPU for bench_sweep.py's 10,000
+runs (240 MB), which on a 2-core machine the workers lose.
 """
 
 from __future__ import annotations
 
+import os
+import pickle
 import traceback
 from multiprocessing import get_context
 from multiprocessing.connection import wait
@@ -30,6 +39,38 @@ class RemoteTraceback(Exception):
 
     def __str__(self):
         return self.args[0]
+
+
+def send(conn, obj) -> None:
+    """obj through conn: its pickle as one message, then the raw bytes of each
+    out-of-band buffer (numpy arrays) on the same pipe; the peer calls :func:`receive`."""
+    buffers = []
+    head = pickle.dumps(obj, protocol=5, buffer_callback=buffers.append)
+    raws = [b.raw() for b in buffers]
+    conn.send_bytes(pickle.dumps((head, [r.nbytes for r in raws]), protocol=5))
+    fd = conn.fileno()
+    for r in raws:
+        done = 0
+        while done < r.nbytes:
+            done += os.write(fd, r[done:])
+
+
+def receive(conn):
+    """The object of a :func:`send` at the other end (EOFError if the peer ended)."""
+    import numpy as np
+
+    head, sizes = pickle.loads(conn.recv_bytes())
+    fd, buffers = conn.fileno(), []
+    for n in sizes:
+        buf = np.empty(n, np.uint8)  # not bytearray(n): that zero-fills first
+        view, got = memoryview(buf), 0
+        while got < n:
+            k = os.readv(fd, [view[got:]])
+            if not k:
+                raise EOFError("the peer ended in the middle of a message")
+            got += k
+        buffers.append(buf)
+    return pickle.loads(head, buffers=buffers)
 
 
 def _serve(conn, target):
@@ -53,11 +94,11 @@ def _serve(conn, target):
         except Exception as e:
             text = "".join(traceback.format_exception(e))
             try:
-                conn.send(("error", e, text))
+                send(conn, ("error", e, text))
                 continue
             except Exception:  # an exception that does not pickle: its text
                 out = ("error", RuntimeError(f"{type(e).__name__}: {e}"), text)
-        conn.send(out)
+        send(conn, out)
         if first:
             del out
             gc.collect()
@@ -96,7 +137,7 @@ class WorkerPool:
             for conn in [c for c in busy if c in ready]:
                 p, runs = busy.pop(conn)
                 try:
-                    kind, *out = conn.recv()
+                    kind, *out = receive(conn)
                 except (EOFError, OSError):
                     raise WorkerDied(self._died(p, runs)) from None
                 if kind == "error":
