@@ -12,6 +12,7 @@ A speed swept relative to V_F is shown as V / V_F.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -30,12 +31,33 @@ def _shown(label: str, unit: str) -> str:
     return label if u in ("", "1") else f"{label} [{u}]"
 
 
+_NUMBER_UNIT = re.compile(r"\s*[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?\s*(\S.*?)\s*")
+
+
+def _written_unit(raws: list) -> str | None:
+    """The unit every raw value of a swept parameter is written in ("1 ms", "20 ms": "ms"),
+    None if they are not all written "<number> <same unit>"."""
+    units = set()
+    for r in raws:
+        m = _NUMBER_UNIT.fullmatch(r) if isinstance(r, str) else None
+        if m is None:
+            return None
+        units.add(m.group(1))
+    return units.pop() if len(units) == 1 else None
+
+
 def _axis(sc, k, name, label, unit, columns):
-    """(values, axis text) of a swept parameter; V_F-relative values as V / V_F."""
+    """(values, axis text) of a swept parameter; V_F-relative values as V / V_F, values
+    all written in one unit ("1 ms" ... "25 ms") shown in it, else SI."""
     xs = np.asarray(columns[f"{label} [{_units.unit_label(unit)}]"], float)
     sweep: Sweep = sc.sweep
-    if sc.V_F and all(isinstance(p[k], str) and "V_F" in p[k] for p in sweep.points):
+    raws = [p[k] for p in sweep.points]
+    if sc.V_F and all(isinstance(r, str) and "V_F" in r for r in raws):
         return xs / sc.V_F, f"{label} / V_F (V_F = {sc.V_F:.2f} m/s)"
+    written = _written_unit(raws)
+    if written is not None and unit:  # the scenario converted these values already: it converts
+        factor, shown = _units.display(unit, written)
+        return factor * xs, _shown(label, shown)
     return xs, _shown(label, unit)
 
 

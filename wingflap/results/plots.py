@@ -83,14 +83,51 @@ def plot_sweep(path, rows: list, x: str, columns: list, title: str = "", x_label
     return _save(plt, fig, path, legend, title)
 
 
+def _log_axis(values) -> bool:
+    """A swept axis of positive values spanning a decade or more, not evenly spaced,
+    is drawn logarithmic (sample periods 1, 2, 4, 5, 10, 20, 25 ms: on a linear axis
+    the 1-5 ms rows are a sliver); evenly spaced values keep a linear axis."""
+    import numpy as np
+    u = np.unique(np.asarray(values, float))
+    if u.size < 3 or not np.all(u > 0) or u[-1] < 10 * u[0]:
+        return False
+    step = np.diff(u)
+    return not np.allclose(step, step[0], rtol=1e-6)
+
+
+def _log_axis_ticked(ax, which: str, values) -> None:
+    """ax's x or y axis logarithmic, ticked at the swept values themselves ("1, 2, 5,
+    10, 20") where they are few, not at powers of ten."""
+    from matplotlib.ticker import NullLocator, ScalarFormatter
+    (ax.set_xscale if which == "x" else ax.set_yscale)("log")
+    axis = ax.xaxis if which == "x" else ax.yaxis
+    if len(values) <= 12:
+        axis.set_ticks(values)
+        axis.set_major_formatter(ScalarFormatter())
+        axis.get_major_formatter().set_scientific(False)
+        axis.set_minor_locator(NullLocator())
+
+
+def _cell_edges(u, log: bool):
+    """Edges of the cells centred on the sorted values u: midpoints between
+    neighbours (geometric on a log axis), the end cells as wide as their neighbours."""
+    import numpy as np
+    w = np.log(u) if log else np.asarray(u, float)
+    mid = (w[1:] + w[:-1]) / 2
+    edges = np.concatenate([[2 * w[0] - mid[0]], mid, [2 * w[-1] - mid[-1]]])
+    return np.exp(edges) if log else edges
+
+
 def plot_map(path, panels: list, x_label: str, y_label: str, z_label: str, boundary: float | None = None,
              boundary_label: str = "", title: str = "") -> Path:
     """A metric over two swept parameters, one panel per case.
 
     panels: [(case, xs, ys, zs)] (arrays of equal length; a grid or scattered points:
     a regular grid is drawn as cells, scattered points triangulated); boundary: the
-    level drawn as a black line (e.g. where a response stops decaying)."""
+    level drawn as a black line (e.g. where a response stops decaying), named in a
+    legend below the panels.  An axis whose values span a decade or more is logarithmic."""
     import numpy as np
+    from matplotlib.lines import Line2D
     plt, fig, axes = _figure(1)
     plt.close(fig)
     n = max(1, len(panels))
@@ -98,22 +135,32 @@ def plot_map(path, panels: list, x_label: str, y_label: str, z_label: str, bound
     zs_all = np.concatenate([np.asarray(p[3], float) for p in panels]) if panels else np.array([0.0])
     finite = zs_all[np.isfinite(zs_all)]
     vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-    image = None
+    all_x = np.concatenate([np.asarray(p[1], float) for p in panels]) if panels else np.array([])
+    all_y = np.concatenate([np.asarray(p[2], float) for p in panels]) if panels else np.array([])
+    log_x, log_y = _log_axis(all_x), _log_axis(all_y)
+    image, drawn = None, False
     for ax, (case, xs, ys, zs) in zip(axes[0], panels):
         xs, ys, zs = (np.asarray(a, float) for a in (xs, ys, zs))
         ux, uy = np.unique(xs), np.unique(ys)
         grid = len(ux) * len(uy) == len(xs) and len(ux) > 1 and len(uy) > 1
+        if log_x:
+            _log_axis_ticked(ax, "x", ux)
+        if log_y:
+            _log_axis_ticked(ax, "y", uy)
         if grid:
             Z = np.full((len(uy), len(ux)), np.nan)
             Z[np.searchsorted(uy, ys), np.searchsorted(ux, xs)] = zs
-            image = ax.pcolormesh(ux, uy, Z, shading="nearest", vmin=vmin, vmax=vmax, cmap="viridis")
+            image = ax.pcolormesh(_cell_edges(ux, log_x), _cell_edges(uy, log_y), Z, shading="flat",
+                                  vmin=vmin, vmax=vmax, cmap="viridis")
             if boundary is not None and np.nanmin(Z) < boundary < np.nanmax(Z):
                 ax.contour(ux, uy, Z, levels=[boundary], colors="k", linewidths=1.5)
+                drawn = True
         else:
             image = ax.tricontourf(xs, ys, zs, levels=20, vmin=vmin, vmax=vmax, cmap="viridis")
             ax.plot(xs, ys, "k.", ms=2)
             if boundary is not None and np.nanmin(zs) < boundary < np.nanmax(zs):
                 ax.tricontour(xs, ys, zs, levels=[boundary], colors="k", linewidths=1.5)
+                drawn = True
         ax.set_title(case or "", fontsize=9)
         ax.set_xlabel(x_label)
         ax.grid(True, alpha=0.2)
@@ -121,8 +168,10 @@ def plot_map(path, panels: list, x_label: str, y_label: str, z_label: str, bound
     if image is not None:
         bar = fig.colorbar(image, ax=list(axes[0]), shrink=0.9)
         bar.set_label(z_label)
-    if boundary is not None and boundary_label:
-        fig.text(0.01, 0.01, f"black line: {boundary_label}", fontsize=7)
+    if drawn and boundary_label:
+        # below the x labels (the canvas grows to hold it): never over data or a label
+        fig.legend(handles=[Line2D([], [], color="k", lw=1.5, label=boundary_label)], loc="upper left",
+                   bbox_to_anchor=(axes[0, 0].get_position().x0, 0.0), fontsize=8, frameon=False)
     if title:
         fig.suptitle(title, fontsize=9)
     with atomic_path(path) as tmp:
