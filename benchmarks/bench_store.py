@@ -89,7 +89,7 @@ def main(argv=None) -> int:
         print(
             f"client RSS (MiB) before {rss0:.0f}; at every 10 % of the wall time: "
             + " ".join(f"{m:.0f}" for m in marks)
-            + f"; peak {max(m for _, m in samples):.0f}"
+            + f"; peak {max((m for _, m in samples), default=rss0):.0f}"
         )
         files = sorted(p.name for p in out.iterdir())
         print(f"store: {size:.0f} MiB on disk ({size * 2**20 / args.runs / 1e3:.1f} kB a run): {', '.join(files)}")

@@ -108,7 +108,7 @@ def table(study_dist):
     variants = sc.variants()
     assert len(variants) == 84
     t0 = time.perf_counter()
-    results = sweep.run_variants(variants, workers=1)  # serial: 84 short runs, ~2 s
+    results = sweep.run_variants(variants, workers=1)  # serial: 84 short runs, ~1 s
     swept = time.perf_counter() - t0
     rows = []
     with DL.one_blas_thread():
@@ -312,8 +312,11 @@ def test_pinned_point_grows_at_the_eigenvalue_rate_when_run_to_30_s(table, study
 
 
 def test_the_master_step_does_not_enter_the_loop_without_a_servo():
-    """T/h exact zero-order-hold steps of h = 1 ms (the master's, model.discretize with no
-    input derivative) compose to the exact hold over T: the oracle needs no h."""
+    """The oracle's assumption, not the master: T/h exact zero-order-hold steps of h = 1 ms
+    by the plant model's own discretization (model.discretize, no input derivative) compose
+    to the oracle's hold over T (DL.zoh, one matrix exponential of the augmented system), so
+    the sampled-data map needs no h.  The co-simulation itself is held to the map by the
+    tests above."""
     p = dict(model.parameters(zeta_beta=0.02), V=125.0)
     A, B = DL.aero(p)
     Ph, G0, _ = model.discretize(A, B, 1e-3)

@@ -85,6 +85,8 @@ def _same(a, b):
         assert x.names == y.names
         assert np.array_equal(x.time, y.time) and np.array_equal(x.data, y.data), x.label
         assert x.metrics == y.metrics
+        # rebuilt in the client from its variant and the batch's one list of names and units
+        assert x.scenario == y.scenario and x.units == y.units, x.label
 
 
 def test_serial_runs_are_the_variants(serial, sc):
@@ -131,16 +133,11 @@ def test_batcher_sizes_batches_by_measured_time_and_shrinks_them_at_the_end():
     the first batches have FIRST_BATCH runs; once a run is known to take 1 ms, a batch
     holds TARGET_BATCH_S of work but never more than 1/(IN_FLIGHT x workers) of the
     runs left; 1 MB results per run cap it at MAX_BATCH_BYTES."""
-    from types import SimpleNamespace
-
-    def result(nbytes):
-        return SimpleNamespace(time=np.zeros(0), data=np.zeros(nbytes // 8))
-
     jobs, workers = list(range(10_000)), 2
     b = batches_mod.Batcher(jobs, workers)
     first = [b.take() for _ in range(batches_mod.IN_FLIGHT * workers)]
     assert [len(x) for x in first] == [batches_mod.FIRST_BATCH] * 4
-    b.measured(0.001 * 8, [(i, result(800)) for x in first for i in x])  # 1 ms a run
+    b.measured(0.001 * 8, 8, 8 * 800)  # 1 ms and 800 bytes a run
     sizes, handed = [], [i for x in first for i in x]
     while batch := b.take():
         sizes.append(len(batch))
@@ -151,7 +148,7 @@ def test_batcher_sizes_batches_by_measured_time_and_shrinks_them_at_the_end():
     assert max(sizes) <= batches_mod.TARGET_BATCH_S / 0.001 and sizes[-1] == 1
     assert all(x >= y for x, y in zip(sizes, sizes[1:]))  # never grows again: a short tail
     big = batches_mod.Batcher(jobs, workers)
-    big.measured(0.001, [(0, result(1 << 20))])  # 1 MB of results a run
+    big.measured(0.001, 1, 1 << 20)  # 1 MB of results a run
     assert len(big.take()) == batches_mod.MAX_BATCH_BYTES // (1 << 20)
 
 
@@ -176,6 +173,7 @@ def test_worker_pool_moves_arrays_out_of_band_bit_for_bit_and_a_cut_message_is_a
     dtypes, come back equal to numpy's own result here, and a peer that ends in the
     middle of a message is an EOFError (which the pool reports as a dead worker)."""
     import pickle
+    import threading
     from multiprocessing import Pipe
 
     from wingflap.cosim import pool as pool_mod
@@ -189,6 +187,21 @@ def test_worker_pool_moves_arrays_out_of_band_bit_for_bit_and_a_cut_message_is_a
     pool.close()
     for k, a in enumerate(payloads):
         assert got[k].dtype == a.dtype and np.array_equal(got[k], -a)
+
+    # out of band: the framed message is the small pickle, the 8 MB follow raw
+    mine, theirs = Pipe()
+    sender = threading.Thread(target=pool_mod.send, args=(theirs, ("ok", payloads[0])))
+    sender.start()
+    framed = mine.recv_bytes()
+    head, sizes = pickle.loads(framed)
+    assert len(framed) < 1000 and sizes == [payloads[0].nbytes]
+    raw = bytearray()
+    while len(raw) < sizes[0]:
+        raw += os.read(mine.fileno(), sizes[0] - len(raw))
+    sender.join(timeout=60)
+    kind, back = pickle.loads(head, buffers=[raw])
+    assert kind == "ok" and np.array_equal(back, payloads[0])
+    mine.close(), theirs.close()
 
     mine, theirs = Pipe()
     head = pickle.dumps(np.zeros(100), protocol=5, buffer_callback=lambda b: None)
@@ -226,6 +239,32 @@ def test_worker_pool_runs_reports_errors_and_names_the_runs_of_a_dead_worker():
     with pytest.raises(WorkerDied, match=r"exit code 3\) while running run\(s\) 5, 6"):
         pool.run(feeder([([5, 6], 3)]), lambda runs, out: None)
     pool.terminate()
+
+    pool = WorkerPool(1, abs)  # dead before it reads its first batch: the send fails
+    pool.workers[0][0].kill()
+    pool.workers[0][0].join()
+    with pytest.raises(WorkerDied, match=r"while running run\(s\) 9"):
+        pool.run(feeder([([9], -1)]), lambda runs, out: None)
+    pool.terminate()
+
+
+def test_an_exception_that_does_not_unpickle_reaches_the_client_by_name(sc):
+    """ScenarioError(file, key, message) pickles but does not unpickle (pickle calls its
+    __init__ with one argument): a worker raising it must still give the client its type,
+    its message and the worker's traceback, not a TypeError from unpickling."""
+    from wingflap.cosim import master
+    from wingflap.cosim.pool import RemoteTraceback, WorkerPool
+
+    with pytest.raises(Exception) as here:
+        master.run(sc)  # a sweep, not one run: a ScenarioError, raised here for the oracle
+    pool = WorkerPool(1, master.run)
+    items = iter([([0], sc)])
+    with pytest.raises(RuntimeError) as there:
+        pool.run(lambda: next(items, None), lambda runs, out: None)
+    pool.terminate()
+    assert type(here.value).__name__ == "ScenarioError"
+    assert str(there.value) == f"ScenarioError: {here.value}"
+    assert isinstance(there.value.__cause__, RemoteTraceback) and "ScenarioError" in str(there.value.__cause__)
 
 
 def _wait_for(path, seconds=60):

@@ -15,18 +15,28 @@ from __future__ import annotations
 
 import math
 import re
+import threading
 from functools import cache, lru_cache
 
+_registry = None
+_registry_lock = threading.Lock()
 
-@cache
+
 def registry():
     """The one pint registry of the process, made on first use: pint's import and the
     registry take ~0.5 s, which a sweep worker running concrete (SI) variants never
-    needs. pint's US definitions (ft, lbf, slug) are the exact NIST ones, the same as
+    needs. Made under a lock: two threads of a Dask worker reading units at once must
+    not make two registries (pint refuses to mix their quantities). pint's US
+    definitions (ft, lbf, slug) are the exact NIST ones, the same as
     plant_variables.toml's [us_units]."""
-    import pint
+    global _registry
+    if _registry is None:
+        with _registry_lock:
+            if _registry is None:
+                import pint
 
-    return pint.UnitRegistry()
+                _registry = pint.UnitRegistry()
+    return _registry
 
 
 def __getattr__(name):  # UREG stays the registry's public name (PEP 562: made when first read)

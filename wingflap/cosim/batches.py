@@ -26,13 +26,12 @@ import json
 import math
 import pickle
 import time
-from dataclasses import replace
 
 import numpy as np
 
 BATCHES_PER_WORKER = 2
-MAX_BATCH = 32  # runs per batch of batches() (a fixed split; the sweeps use Batcher)
-IN_FLIGHT = 2  # batches handed to each worker at once: one running, one waiting
+MAX_BATCH = 32  # runs per batch of batches() (a fixed split: the serial sweep; workers get Batcher's)
+IN_FLIGHT = 2  # batches handed to each Dask worker thread at once: one running, one waiting
 FIRST_BATCH = 2  # runs in each of the first batches, which measure a run's time
 TARGET_BATCH_S = 0.5  # seconds of work per batch once a run's time is known
 MAX_BATCH_BYTES = 16 << 20  # results of one batch: what the client holds per batch
@@ -50,8 +49,9 @@ class Batcher:
     """Hands out [(index, variant)] in batches sized as the module docstring says.
 
     ``take()`` -> the next batch (in order), or [] when every run is handed out;
-    ``measured(seconds, results)`` after each batch: the batch's time in its
-    worker and its [(index, RunResult)], which update the cost of one run."""
+    ``measured(seconds, runs, nbytes)`` after each batch: its time in its worker, its
+    run count and the bytes of its results (:func:`shipped_size`), which replace the
+    cost of one run known so far (the latest batch is the best estimate: see below)."""
 
     def __init__(
         self,
@@ -80,13 +80,11 @@ class Batcher:
         self.next += size
         return batch
 
-    def measured(self, seconds: float, results: list) -> None:
+    def measured(self, seconds: float, runs: int, nbytes: int) -> None:
         """The cost of a run from the latest batch (the first ones carry each worker's
         start-up: loading the FMUs; an average over all would keep that for long)."""
-        if results:
-            self.runs_measured = len(results)
-            self.seconds = seconds
-            self.bytes = sum(r.time.nbytes + r.data.nbytes for _, r in results)
+        if runs:
+            self.runs_measured, self.seconds, self.bytes = runs, seconds, nbytes
 
 
 def thin(result, interval):
@@ -108,11 +106,10 @@ def thin(result, interval):
 
 
 def run_batch(batch):
-    """[(index, variant)] -> [(index, RunResult)] (in a worker or here).  A variant
-    sent without its ModelInfo (:func:`pack`) gets it back here, once per FMU file."""
+    """[(index, variant)] -> [(index, RunResult)] (in a worker or here)."""
     from wingflap.cosim import master
 
-    return [(i, thin(master.run(hydrate(v), out_dir=None), v.results.get("record_interval"))) for i, v in batch]
+    return [(i, thin(master.run(v, out_dir=None), v.results.get("record_interval"))) for i, v in batch]
 
 
 def timed_batch(batch):
@@ -137,6 +134,13 @@ def ship(results: list) -> tuple:
     time_all = np.concatenate([r.time for _, r in results])
     data_all = np.concatenate([r.data for _, r in results])
     return ("packed", first.names, first.units, meta, time_all, data_all)
+
+
+def shipped_size(message: tuple) -> tuple:
+    """(runs, bytes of their histories) of a :func:`ship` message (what a Batcher measures)."""
+    if message[0] == "runs":
+        return len(message[1]), sum(r.time.nbytes + r.data.nbytes for _, r in message[1])
+    return len(message[3]), message[4].nbytes + message[5].nbytes
 
 
 def landed(message: tuple, variant_of) -> list:
@@ -186,20 +190,14 @@ def unpack(data: bytes) -> list:
     return pickle.loads(data)
 
 
-def run_packed(data: bytes):
-    """(seconds, ship(results)) of a packed batch (in a local worker process)."""
-    seconds, results = timed_batch(unpack(data))
+def run_packed(data: bytes, prepare=None):
+    """(seconds, ship(results)) of a packed batch (in a local worker process; on a Dask
+    worker prepare(variant) first puts in that worker's copies of the FMUs)."""
+    batch = unpack(data)
+    if prepare is not None:
+        batch = [(i, prepare(v)) for i, v in batch]
+    seconds, results = timed_batch(batch)
     return seconds, ship(results)
-
-
-def hydrate(variant):
-    """The variant with every FMU's ModelInfo (wingflap.fmi.info.model_info caches it per file)."""
-    if all(i.model is not None for i in variant.fmus.values()):
-        return variant
-    from wingflap.fmi.info import model_info
-
-    fmus = {k: i if i.model is not None else replace(i, model=model_info(i.path)) for k, i in variant.fmus.items()}
-    return replace(variant, fmus=fmus)
 
 
 def fmu_hash(path) -> str:

@@ -22,7 +22,7 @@ except ImportError:  # one line naming the extra to install (wingflap.extras)
 
     raise MissingExtra("cluster", "distributed", "a sweep on a Dask scheduler") from None
 
-from wingflap.cosim.batches import IN_FLIGHT, Batcher, fmu_hash, landed, pack, ship, timed_batch, unpack
+from wingflap.cosim.batches import IN_FLIGHT, Batcher, fmu_hash, landed, pack, run_packed, shipped_size
 from wingflap.cosim.scenario import Scenario
 
 
@@ -64,8 +64,12 @@ def _on_worker(variant: Scenario, hashes: dict) -> Scenario:
 def _run_batch_remote(data: bytes, hashes):
     """(seconds, batches.ship(results)) of a packed batch (batches.pack), run on this
     worker's copies of the FMUs."""
-    seconds, results = timed_batch([(i, _on_worker(v, hashes)) for i, v in unpack(data)])
-    return seconds, ship(results)
+    return run_packed(data, prepare=lambda v: _on_worker(v, hashes))
+
+
+def _threads(client) -> int:
+    """The cluster's worker threads now (workers join and leave during a sweep)."""
+    return max(1, sum(client.nthreads().values()))
 
 
 def run_on_cluster(jobs, scheduler, on_result):
@@ -85,28 +89,32 @@ def run_on_cluster(jobs, scheduler, on_result):
             client.register_plugin(FMUDepot({h: Path(p).read_bytes() for p, h in hashes.items()}))
             registered.add(name)
             client._wingflap_depots = registered
-        n = max(1, len(client.scheduler_info(n_workers=-1)["workers"]))
+        n = _threads(client)
         batcher = Batcher(jobs, n)
         running = as_completed(with_results=True)  # gathered as each finishes, not when asked
         futures = set()
 
-        def submit():
+        def submit() -> bool:
             batch = batcher.take()
             if batch:
                 f = client.submit(_run_batch_remote, pack(batch, models=False), hashes, pure=False)
                 futures.add(f)
                 running.add(f)
+            return bool(batch)
 
         try:
-            for _ in range(IN_FLIGHT * n):
-                submit()
+            while len(futures) < IN_FLIGHT * n and submit():
+                pass
             variant_of = dict(jobs).__getitem__
             for f, (seconds, message) in running:
-                batch = landed(message, variant_of)
                 futures.discard(f)
-                batcher.measured(seconds, batch)
-                submit()  # the next batch before handling these: no worker waits on the client
-                for i, res in batch:
+                batcher.measured(seconds, *shipped_size(message))
+                # the next batches before handling these (no worker waits on the client),
+                # as many as the threads there are now: IN_FLIGHT each
+                n = batcher.workers = _threads(client)
+                while len(futures) < IN_FLIGHT * n and submit():
+                    pass
+                for i, res in landed(message, variant_of):
                     on_result(i, res)
         except BaseException:
             client.cancel(list(futures))

@@ -90,28 +90,42 @@ def _serve(conn, target):
         if batch is None:
             return
         try:
-            out = ("ok", target(batch))
+            reply = ("ok", target(batch))
         except Exception as e:
-            text = "".join(traceback.format_exception(e))
-            try:
-                send(conn, ("error", e, text))
-                continue
-            except Exception:  # an exception that does not pickle: its text
-                out = ("error", RuntimeError(f"{type(e).__name__}: {e}"), text)
-        send(conn, out)
+            reply = _error_reply(e)
+        try:
+            send(conn, reply)
+        except OSError:  # the client is gone
+            return
+        except Exception as e:  # a result that does not pickle (nothing was written yet)
+            send(conn, _error_reply(e))
         if first:
-            del out
+            del reply
             gc.collect()
             gc.freeze()
             first = False
 
 
+def _error_reply(e: Exception) -> tuple:
+    """("error", the exception, its traceback text); an exception that would not come
+    back whole through pickle (ScenarioError's __init__ takes three arguments, pickle
+    calls it with one) goes as a RuntimeError naming its type and message."""
+    text = "".join(traceback.format_exception(e))
+    try:
+        pickle.loads(pickle.dumps(e, protocol=5))
+    except Exception:
+        e = RuntimeError(f"{type(e).__name__}: {e}")
+    return ("error", e, text)
+
+
 class WorkerPool:
     """n spawned processes running ``target(batch)``; see the module docstring.
 
-    ``run(take, done)``: ``take()`` gives the next (runs, payload) to send, runs the
-    indices it holds (named if its worker dies), or None when there is none;
-    ``done(runs, target(payload))`` in the order they finish; an exception in a
+    ``run(take, done, received=None)``: ``take()`` gives the next (runs, payload) to
+    send, runs the indices it holds (named if its worker dies), or None when there is
+    none; ``received(target(payload))`` as each arrives, before its worker is given the
+    next (what the next take() should know: a batch's measured time), then
+    ``done(runs, target(payload))`` while that worker runs the next; an exception in a
     worker is raised here (its remote traceback as __cause__)."""
 
     def __init__(self, n: int, target):
@@ -124,14 +138,21 @@ class WorkerPool:
             theirs.close()
             self.workers.append((p, mine))
 
-    def run(self, take, done) -> None:
+    def run(self, take, done, received=None) -> None:
         busy = {}  # connection -> (process, the runs it has)
+
+        def hand(p, conn, nxt):
+            try:
+                conn.send(nxt[1])
+            except OSError:  # it died before reading (BrokenPipeError, ConnectionResetError)
+                raise WorkerDied(self._died(p, nxt[0])) from None
+            busy[conn] = (p, nxt[0])
+
         for p, conn in self.workers:
             nxt = take()
             if nxt is None:
                 break
-            conn.send(nxt[1])
-            busy[conn] = (p, nxt[0])
+            hand(p, conn, nxt)
         while busy:
             ready = wait([*busy, *(p.sentinel for p, _ in busy.values())])
             for conn in [c for c in busy if c in ready]:
@@ -142,10 +163,11 @@ class WorkerPool:
                     raise WorkerDied(self._died(p, runs)) from None
                 if kind == "error":
                     raise out[0] from RemoteTraceback(out[1])
-                nxt = take()  # the next batch first: the worker waits on nothing here
+                if received is not None:
+                    received(out[0])
+                nxt = take()  # the next batch before done(): the worker waits on nothing here
                 if nxt is not None:
-                    conn.send(nxt[1])
-                    busy[conn] = (p, nxt[0])
+                    hand(p, conn, nxt)
                 done(runs, out[0])
             for conn, (p, runs) in list(busy.items()):
                 if p.sentinel in ready and not conn.poll():

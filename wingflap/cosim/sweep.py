@@ -138,7 +138,7 @@ def _objects_frozen():
 def _local_runs(jobs, n, on_result):
     """Run [(index, variant)] in n spawned processes (wingflap.cosim.pool), in batches
     sized as results come back (batches.Batcher); on_result(index, result) here, per run."""
-    from wingflap.cosim.batches import Batcher, landed, pack, run_packed
+    from wingflap.cosim.batches import Batcher, landed, pack, run_packed, shipped_size
     from wingflap.cosim.pool import WorkerPool
 
     batcher = Batcher(jobs, n, in_flight=1)
@@ -148,17 +148,18 @@ def _local_runs(jobs, n, on_result):
         batch = batcher.take()
         return ([i for i, _ in batch], pack(batch)) if batch else None
 
-    def done(_runs, out):
+    def received(out):  # before the next take(): it is sized by this batch
         seconds, message = out
-        results = landed(message, variant_of)
-        batcher.measured(seconds, results)
-        for i, res in results:
+        batcher.measured(seconds, *shipped_size(message))
+
+    def done(_runs, out):
+        for i, res in landed(out[1], variant_of):
             on_result(i, res)
 
     with _single_threaded_blas(), _children_ignore_sigint():
         pool = WorkerPool(n, run_packed)
     try:
-        pool.run(take, done)
+        pool.run(take, done, received)
     except BaseException:
         pool.terminate()  # Ctrl-C, SIGTERM or a failed run: stop every worker now
         raise
