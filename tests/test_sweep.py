@@ -14,6 +14,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -173,7 +174,6 @@ def test_worker_pool_moves_arrays_out_of_band_bit_for_bit_and_a_cut_message_is_a
     dtypes, come back equal to numpy's own result here, and a peer that ends in the
     middle of a message is an EOFError (which the pool reports as a dead worker)."""
     import pickle
-    import threading
     from multiprocessing import Pipe
 
     from wingflap.cosim import pool as pool_mod
@@ -238,6 +238,15 @@ def test_worker_pool_runs_reports_errors_and_names_the_runs_of_a_dead_worker():
     pool = WorkerPool(1, os._exit)
     with pytest.raises(WorkerDied, match=r"exit code 3\) while running run\(s\) 5, 6"):
         pool.run(feeder([([5, 6], 3)]), lambda runs, out: None)
+    pool.terminate()
+
+    pool = WorkerPool(1, time.sleep)  # killed while it holds two batches (DEPTH): both named
+    assert WorkerPool.DEPTH == 2
+    killer = threading.Timer(1.0, pool.workers[0][0].kill)
+    killer.start()
+    with pytest.raises(WorkerDied, match=r"while running run\(s\) 5, 6, 7$"):
+        pool.run(feeder([([5, 6], 60), ([7], 60), ([8], 60)]), lambda runs, out: None)
+    killer.join()
     pool.terminate()
 
     pool = WorkerPool(1, abs)  # dead before it reads its first batch: the send fails

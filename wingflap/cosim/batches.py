@@ -14,7 +14,7 @@ the runs not yet handed out, at most TARGET_BATCH_S seconds and MAX_BATCH_BYTES
 of results, so that dispatch (a few ms a batch) is a small share of a long sweep,
 the batches get smaller towards the end (no worker waits on the last big one)
 and the client holds at most in_flight x workers batches of results at once
-(local processes: one batch per worker, wingflap.cosim.pool; Dask: IN_FLIGHT).
+(local processes: WorkerPool.DEPTH per worker, wingflap.cosim.pool; Dask: IN_FLIGHT per thread).
 """
 
 from __future__ import annotations

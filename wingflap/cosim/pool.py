@@ -9,9 +9,15 @@ worker killed in the middle of a task leaves Pool waiting for ever.  Why not
 concurrent.futures.ProcessPoolExecutor: before Python 3.14 it cannot stop a running
 worker (Ctrl-C must stop a sweep at once) except through its private ``_processes``.
 
-Here each worker has its own pipe and one batch at a time: the client waits on every
-pipe and every process at once (multiprocessing.connection.wait), so a worker that
-dies is seen at once and named with the runs it had.
+Here each worker has its own pipe and holds DEPTH batches: the one it runs and the
+next.  A thread of the worker reads batches as they come and another writes its
+results while the next batch runs (the compiled loop runs without the GIL), so a
+worker waits neither for the client's next batch nor for the client to read its
+results (that had been ~12 ms a batch, ~3 % of a 10,000-run sweep), and the
+client is never blocked writing to a worker that is writing to it.  The
+client waits on every pipe and every process at once
+(multiprocessing.connection.wait), so a worker that dies is seen at once and named
+with the runs it had.
 
 A result crosses the pipe as a pickle with its arrays out of band (pickle protocol 5,
 PEP 574): the small pickle as a message, then each array's bytes written from its own
@@ -25,7 +31,10 @@ from __future__ import annotations
 
 import os
 import pickle
+import queue
+import threading
 import traceback
+from collections import deque
 from multiprocessing import get_context
 from multiprocessing.connection import wait
 
@@ -81,29 +90,46 @@ def _serve(conn, target):
     process, and each full collection walked them all again while a batch's results grew."""
     import gc
 
+    inbox = queue.SimpleQueue()
+
+    def read():  # the batches as they come; None: the end
+        while True:
+            try:
+                batch = conn.recv()
+            except (EOFError, OSError):
+                batch = None
+            inbox.put(batch)
+            if batch is None:
+                return
+
+    outbox = queue.SimpleQueue()
+
+    def write():  # the replies in order, while the next batch runs; None: the end
+        while (reply := outbox.get()) is not None:
+            try:
+                send(conn, reply)
+            except OSError:  # the client is gone
+                return
+            except Exception as e:  # a result that does not pickle (nothing was written yet)
+                send(conn, _error_reply(e))
+
+    threading.Thread(target=read, name="wingflap-inbox", daemon=True).start()
+    sender = threading.Thread(target=write, name="wingflap-outbox", daemon=True)
+    sender.start()
     first = True
-    while True:
-        try:
-            batch = conn.recv()
-        except (EOFError, OSError):
-            return
-        if batch is None:
-            return
+    while (batch := inbox.get()) is not None:
         try:
             reply = ("ok", target(batch))
         except Exception as e:
             reply = _error_reply(e)
-        try:
-            send(conn, reply)
-        except OSError:  # the client is gone
-            return
-        except Exception as e:  # a result that does not pickle (nothing was written yet)
-            send(conn, _error_reply(e))
+        outbox.put(reply)
         if first:
             del reply
             gc.collect()
             gc.freeze()
             first = False
+    outbox.put(None)
+    sender.join()
 
 
 def _error_reply(e: Exception) -> tuple:
@@ -128,6 +154,8 @@ class WorkerPool:
     ``done(runs, target(payload))`` while that worker runs the next; an exception in a
     worker is raised here (its remote traceback as __cause__)."""
 
+    DEPTH = 2  # batches a worker holds: the one it runs and the next
+
     def __init__(self, n: int, target):
         ctx = get_context("spawn")
         self.workers = []
@@ -139,24 +167,26 @@ class WorkerPool:
             self.workers.append((p, mine))
 
     def run(self, take, done, received=None) -> None:
-        busy = {}  # connection -> (process, the runs it has)
+        held = {conn: (p, deque()) for p, conn in self.workers}  # the runs of each batch it holds, in order
 
-        def hand(p, conn, nxt):
+        def hand(p, conn) -> bool:
+            nxt = take()
+            if nxt is None:
+                return False
+            held[conn][1].append(nxt[0])
             try:
                 conn.send(nxt[1])
             except OSError:  # it died before reading (BrokenPipeError, ConnectionResetError)
-                raise WorkerDied(self._died(p, nxt[0])) from None
-            busy[conn] = (p, nxt[0])
+                raise WorkerDied(self._died(p, held[conn][1])) from None
+            return True
 
-        for p, conn in self.workers:
-            nxt = take()
-            if nxt is None:
-                break
-            hand(p, conn, nxt)
-        while busy:
-            ready = wait([*busy, *(p.sentinel for p, _ in busy.values())])
+        for _ in range(self.DEPTH):
+            for p, conn in self.workers:
+                hand(p, conn)
+        while busy := [c for c, (_p, q) in held.items() if q]:
+            ready = wait([*busy, *(held[c][0].sentinel for c in busy)])
             for conn in [c for c in busy if c in ready]:
-                p, runs = busy.pop(conn)
+                p, runs = held[conn]
                 try:
                     kind, *out = receive(conn)
                 except (EOFError, OSError):
@@ -165,17 +195,19 @@ class WorkerPool:
                     raise out[0] from RemoteTraceback(out[1])
                 if received is not None:
                     received(out[0])
-                nxt = take()  # the next batch before done(): the worker waits on nothing here
-                if nxt is not None:
-                    hand(p, conn, nxt)
-                done(runs, out[0])
-            for conn, (p, runs) in list(busy.items()):
-                if p.sentinel in ready and not conn.poll():
+                done_runs = runs.popleft()
+                hand(p, conn)  # its next-but-one batch, before done()
+                done(done_runs, out[0])
+            for conn in busy:
+                p, runs = held[conn]
+                if runs and p.sentinel in ready and not conn.poll():
                     raise WorkerDied(self._died(p, runs))
 
     @staticmethod
-    def _died(p, runs) -> str:
+    def _died(p, held) -> str:
+        """The error of a worker that ended; held: the runs of each batch it had."""
         p.join(1)
+        runs = [i for batch in held for i in batch]
         shown = ", ".join(map(str, runs[:8])) + (f" ... ({len(runs)} runs)" if len(runs) > 8 else "")
         return f"a worker process ended (exit code {p.exitcode}) while running run(s) {shown}"
 

@@ -141,7 +141,7 @@ def _local_runs(jobs, n, on_result):
     from wingflap.cosim.batches import Batcher, landed, pack, run_packed, shipped_size
     from wingflap.cosim.pool import WorkerPool
 
-    batcher = Batcher(jobs, n, in_flight=1)
+    batcher = Batcher(jobs, n, in_flight=WorkerPool.DEPTH)
     variant_of = dict(jobs).__getitem__
 
     def take():
