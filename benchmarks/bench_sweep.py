@@ -18,7 +18,9 @@ twice a minute apart differed by 20 %); the table shows the first, the targets a
 judged on the medians.
 Printed per way: wall time, speedup over serial, efficiency = speedup / workers, that as a
 fraction of the ceiling (targets: local processes and Dask each >= 90 %), runs per second
-per core, and the client's RSS at every 10 % of the runs (flat: bounded memory).  The
+per core, the CPU seconds of the client and every worker (against the serial way's: what
+dispatch and contention add), and the client's RSS at every 10 % of the runs (flat:
+bounded memory).  The
 process pool is spawned by the timed call (its start-up is part of the cost, as for a
 user); the Dask cluster is started once, its first sweep (cold workers) and a second one
 (steady state) both shown.  Other load on the machine shows in the load average printed.
@@ -88,7 +90,8 @@ def timed(fn):
 
 def digest_runs(variants, **kw):
     """Run the variants through run_variants keeping only a digest per run; the client's
-    RSS (MiB) at every 10 % of the arrivals. -> (wall s, {index: digest}, [(done, MiB)], elapsed)"""
+    RSS (MiB) at every 10 % of the arrivals.
+    -> (wall s, {index: digest}, [(done, MiB)], [run s], CPU s of client and workers)"""
     import hashlib
 
     from wingflap.cosim import sweep
@@ -102,9 +105,31 @@ def digest_runs(variants, **kw):
         if len(digests) % step == 0:
             rss.append((len(digests), rss_mib()))
 
+    cpu0 = cpu_seconds()
     t0 = time.perf_counter()
     sweep.run_variants(variants, on_result=arrived, keep=False, **kw)
-    return time.perf_counter() - t0, digests, rss, inside
+    wall = time.perf_counter() - t0
+    return wall, digests, rss, inside, cpu_seconds() - cpu0
+
+
+def cpu_seconds() -> float:
+    """CPU seconds used so far by this process (every thread: a LocalCluster's scheduler
+    runs here), by its children that ended (a sweep's worker processes) and by those
+    alive (a LocalCluster's nannies and workers, psutil)."""
+    import resource
+
+    import psutil
+
+    own = time.process_time()
+    ended = resource.getrusage(resource.RUSAGE_CHILDREN)
+    alive = 0.0
+    for child in psutil.Process().children(recursive=True):
+        try:
+            t = child.cpu_times()
+            alive += t.user + t.system
+        except psutil.Error:  # ended meanwhile: counted in RUSAGE_CHILDREN once reaped
+            pass
+    return own + ended.ru_utime + ended.ru_stime + alive
 
 
 def repetition(variants, per: int, workers: int, with_serial: bool):
@@ -207,24 +232,28 @@ def main(argv=None) -> int:
     )
     print(
         f"{'way':<34} {'wall s':>8} {'speedup':>8} {'efficiency':>11} {'of ceiling':>11} {'runs/s/core':>12} "
-        f"{'run s':>7} {'load avg':>9}"
+        f"{'run s':>7} {'CPU s':>7} {'serial CPU / CPU':>17} {'load avg':>9}"
     )
     frac = {}
-    for name, (workers, t, _d, _rss, inside, la) in ways.items():
+    cpu_serial = serial[5]
+    for name, (workers, t, _d, _rss, inside, cpu, la) in ways.items():
         speedup = t_serial / t
         frac[name] = of_ceiling(name, args.runs, t, workers, ceilings, per)
         print(
             f"{name:<34} {t:8.2f} {speedup:8.2f} {speedup / workers:10.0%} {frac[name]:10.0%} "
-            f"{args.runs / t / workers:12.1f} {np.mean(inside):7.4f} {la:9.2f}"
+            f"{args.runs / t / workers:12.1f} {np.mean(inside):7.4f} {cpu:7.2f} {cpu_serial / cpu:16.0%} {la:9.2f}"
         )
     print(
         "of ceiling: runs/s over those of the warm processes running at once with no dispatch, measured "
         "before and after the way (serial: over one warm process alone)\nrun s: mean time of one run "
-        "measured inside its process (grows when cores are contended)"
+        "measured inside its process (grows when cores are contended)\nCPU s: of the client (all its "
+        "threads: a LocalCluster's scheduler is one) and of every worker process; serial CPU / CPU: the "
+        "serial way's CPU over this way's: below 100 % from dispatch and from runs slowed by their "
+        "neighbours on the cores (run s)"
     )
     print(f"\nserial, processes and dask results identical (sha256 of every run's data): {identical}")
     print("client RSS (MiB) at every 10 % of the runs:")
-    for name, (_w, _t, _d, rss, _i, _la) in ways.items():
+    for name, (_w, _t, _d, rss, _i, _c, _la) in ways.items():
         print(f"  {name:<34} " + " ".join(f"{m:.0f}" for _, m in rss))
     p_key = f"local processes ({args.workers})"
     d_key = f"dask LocalCluster ({args.workers} workers)"
@@ -232,6 +261,10 @@ def main(argv=None) -> int:
     fr = {k: [of_ceiling(k, args.runs, w[k][1], w[k][0], c, per) for w, c, _ in reps] for k in (p_key, d_key, c_key)}
     print(f"\nof ceiling in each of {args.repeat} measurements (each way between its own two ceilings):")
     for k, v in fr.items():
+        print(f"  {k:<34} " + " ".join(f"{x:.0%}" for x in v) + f"   median {np.median(v):.0%}")
+    print("serial CPU / CPU in each measurement:")
+    for k in fr:
+        v = [cpu_serial / w[k][5] for w, _c, _t in reps]
         print(f"  {k:<34} " + " ".join(f"{x:.0%}" for x in v) + f"   median {np.median(v):.0%}")
     identical = identical and all(w[k][2] == serial[2] for w, _c, _t in reps for k in w)
     med = {k: float(np.median(v)) for k, v in fr.items()}
