@@ -30,6 +30,8 @@ API
                                          loop; .address(fmi2 name) and .handle give C trampolines
                                          with the FMI 2.0 signatures (adapter_fmi3.fmi3_trampolines()) that the
                                          compiled loop calls
+    callbacks(log, name) -> (cb, key)    fmi2CallbackFunctions logging into a list (any fmpy FMU2 instance);
+    forget_callbacks(key, name, log)     after its FreeInstance
     STATUS                               fmi2Status names by value (fmi3Status: the same values)
     libcosim_real_samples() / libcosim_last_error()
 """
@@ -103,8 +105,10 @@ def _route(env, instance_name, status, category, message):
         pass
 
 
-def _callbacks(log: list, name: str):
-    """fmi2CallbackFunctions whose messages land in ``log`` (the last LOG_LINES kept)."""
+def callbacks(log: list, name: str):
+    """(fmi2CallbackFunctions, key) whose messages land in ``log`` as "[Status] message"
+    lines (the last LOG_LINES kept, printf placeholders filled by fmpy's proxy), for an
+    instance named ``name``; :func:`forget_callbacks` after its FreeInstance."""
     from fmpy import calloc, free
     from fmpy.fmi2 import (
         fmi2CallbackAllocateMemoryTYPE,
@@ -131,6 +135,14 @@ def _callbacks(log: list, name: str):
         pass
     _CALLBACKS[key] = cb
     return cb, key
+
+
+def forget_callbacks(key, name: str, log: list) -> None:
+    """Drop what routed an instance's log messages (after its FreeInstance)."""
+    _LOGS.pop(key, None)
+    _CALLBACKS.pop(key, None)  # the FMU kept copies, not the struct
+    if _BY_NAME.get(name) is log:
+        del _BY_NAME[name]
 
 
 # Loaded FMU libraries are kept for the next instance of the same file (a sweep,
@@ -209,7 +221,7 @@ class Fmu2Slave(_Slave):
     def __init__(self, path, guid: str, model_identifier: str, instance_name: str):
         self.name = instance_name
         self.log: list = []
-        self._cb, self._log_key = _callbacks(self.log, instance_name)
+        self._cb, self._log_key = callbacks(self.log, instance_name)
         self._pool_key, self._fmu = _acquire(path, guid, model_identifier, instance_name)
         f = self._fmu._functions
         self._f = f
@@ -254,10 +266,7 @@ class Fmu2Slave(_Slave):
         return self._f["fmi2SetString"](self.component, ref, 1, (ctypes.c_char_p * 1)(str(value).encode()))
 
     def _forget_logger(self) -> None:
-        _LOGS.pop(self._log_key, None)
-        _CALLBACKS.pop(self._log_key, None)  # the FMU kept copies, not the struct
-        if _BY_NAME.get(self.name) is self.log:
-            del _BY_NAME[self.name]
+        forget_callbacks(self._log_key, self.name, self.log)
 
     # ------------------------------------------------------- compiled loops
     def address(self, name: str) -> int:

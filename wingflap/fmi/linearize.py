@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from wingflap.fmi.adapter import callbacks, forget_callbacks, status_name
+
 RELATIVE_STEP = float(np.finfo(float).eps) ** (1.0 / 3.0)  # 6.06e-6
 METHODS = ("auto", "exact", "differences")
 
@@ -118,39 +120,22 @@ class _Instance:
             self.fmu = (FMU3Model if me else FMU3Slave)(**kw)
 
             def log3(env, status, category, message):
-                self.log.append((int(status), (message or b"").decode("utf-8", "replace")))
+                self.log.append(f"[{status_name(int(status))}] {(message or b'').decode('utf-8', 'replace')}")
 
             self.fmu.instantiate(loggingOn=False, logMessage=log3)
         else:
-            from fmpy.fmi2 import (
-                FMU2Model,
-                FMU2Slave,
-                calloc,
-                fmi2CallbackAllocateMemoryTYPE,
-                fmi2CallbackFreeMemoryTYPE,
-                fmi2CallbackFunctions,
-                fmi2CallbackLoggerTYPE,
-                free,
-            )
+            from fmpy.fmi2 import FMU2Model, FMU2Slave
 
             self.fmu = (FMU2Model if me else FMU2Slave)(**kw)
-
-            def log2(env, inst, status, category, message):
-                self.log.append((int(status), (message or b"").decode("utf-8", "replace")))
-
-            cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(log2)
-            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            self._cb = cb
-            self.fmu.instantiate(callbacks=cb, loggingOn=False)
+            self._cb, self._log_key = callbacks(self.log, "linearize")
+            self.fmu.instantiate(callbacks=self._cb, loggingOn=False)
 
     def call(self, what: str, fn, *args):
         """fn(*args); an FMI error becomes LinearizeError with the FMU's last message."""
         try:
             return fn(*args)
         except Exception as e:  # fmpy's FMICallException and the like
-            errors = [m for s, m in self.log if s >= 3] or [str(e)]
+            errors = [m.split("] ", 1)[-1] for m in self.log if m.startswith(("[Error]", "[Fatal]"))] or [str(e)]
             raise LinearizeError(f"{what}: {errors[-1].strip()}", failed=True) from None
 
     def set(self, var, value) -> None:
@@ -236,6 +221,8 @@ class _Instance:
             self.fmu.freeInstance()
         except Exception:
             pass
+        if not self.v3:
+            forget_callbacks(self._log_key, "linearize", self.log)
 
 
 def _continuous_real(v) -> bool:
