@@ -1,4 +1,4 @@
-"""The small closed-loop sweep scenario the sweep-store tests share (plant + rate feedback + blast)."""
+"""The small closed-loop sweep scenario the sweep and store tests share (plant + rate feedback + blast)."""
 
 BASE = """
 name = "{name}"

@@ -19,48 +19,14 @@ import time
 
 import numpy as np
 import pytest
+from sweep_text import text
 
 from wingflap.cosim import batches as batches_mod
 from wingflap.cosim import scenario as S
 from wingflap.cosim import sweep
 
-TEXT = """
-name = "sweep_test"
-record = ["plant.h", "plant.alpha", "plant.u"]
-[master]
-stop = 0.1
-step = 0.002
-[parameters]
-zeta_beta = 0.02
-[fmu.plant]
-fmu = "WingFlap"
-[fmu.ctrl]
-fmu = "VelocityFeedback"
-parameters = { g_h = 15.0, g_alpha = 15.0 }
-[fmu.load]
-fmu = "Disturbance"
-parameters = { kind = 2, P_m = "1 lbf/ft" }
-[[connection]]
-from = "plant.h_dot"
-to = "ctrl.h_dot"
-[[connection]]
-from = "plant.alpha_dot"
-to = "ctrl.alpha_dot"
-[[connection]]
-from = "ctrl.u"
-to = "plant.u"
-[[connection]]
-from = "load.f_b"
-to = "plant.f_b"
-[[case]]
-label = "open"
-remove = ["ctrl"]
-[[case]]
-label = "closed"
-[sweep]
-parameter = "V"
-values = ["0.8 V_F", "0.9 V_F", "1.02 V_F"]
-"""
+# the store tests' scenario (tests/sweep_text.py) swept over V alone
+TEXT = text("sweep_test", sweep='[sweep]\nparameter = "V"\nvalues = ["0.8 V_F", "0.9 V_F", "1.02 V_F"]\n')
 
 
 @pytest.fixture(scope="module")

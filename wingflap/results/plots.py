@@ -14,11 +14,17 @@ from wingflap.results.files import atomic_path
 _STYLES = ["-", "--", ":", "-."]
 
 
-def _figure(n_panels: int, width: float = 8.0):
+def _pyplot():
+    """matplotlib.pyplot on the Agg backend (files only, no display needed)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _figure(n_panels: int, width: float = 8.0):
+    plt = _pyplot()
     return plt, *plt.subplots(n_panels, 1, figsize=(width, 2.2 * n_panels + 0.9), sharex=True,
                               squeeze=False)
 
@@ -128,8 +134,7 @@ def plot_map(path, panels: list, x_label: str, y_label: str, z_label: str, bound
     legend below the panels.  An axis whose values span a decade or more is logarithmic."""
     import numpy as np
     from matplotlib.lines import Line2D
-    plt, fig, axes = _figure(1)
-    plt.close(fig)
+    plt = _pyplot()
     n = max(1, len(panels))
     fig, axes = plt.subplots(1, n, figsize=(4.6 * n + 1.2, 4.0), squeeze=False, sharey=True)
     zs_all = np.concatenate([np.asarray(p[3], float) for p in panels]) if panels else np.array([0.0])
@@ -186,8 +191,7 @@ def plot_pairs(path, columns: dict, color: str, title: str = "") -> Path:
     import numpy as np
     names = [k for k in columns if k != color]
     n = len(names)
-    plt, fig, axes = _figure(1)
-    plt.close(fig)
+    plt = _pyplot()
     fig, axes = plt.subplots(n, n, figsize=(2.4 * n + 1.5, 2.4 * n), squeeze=False)
     c = np.asarray(columns[color], float)
     image = None
