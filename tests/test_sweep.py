@@ -16,6 +16,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -118,6 +119,27 @@ def test_batcher_sizes_batches_by_measured_time_and_shrinks_them_at_the_end():
     big.measured(0.001, 1, 1 << 20)  # 1 MB of results a run
     assert len(big.take()) == batches_mod.MAX_BATCH_BYTES // (1 << 20)
 
+
+
+def test_a_batch_sends_a_common_time_grid_once_and_different_grids_whole(serial, sc):
+    """batches.ship / landed: runs on one grid travel as one time vector ("grid"); a batch
+    whose runs have different grids (here one cut short) travels whole ("packed"); both
+    come back equal to the runs sent, each with arrays of its own."""
+    runs = list(enumerate(serial.results))
+    variant_of = dict(enumerate(sc.variants())).__getitem__
+    grid = batches_mod.ship(runs)
+    assert grid[0] == "grid" and grid[4].shape == serial.results[0].time.shape
+    r0 = runs[0][1]
+    short = [(0, replace(r0, time=r0.time[:7], data=r0.data[:7])), *runs[1:]]
+    packed = batches_mod.ship(short)
+    assert packed[0] == "packed" and len(packed[4]) == 7 + sum(len(r.time) for _, r in runs[1:])
+    for message, sent in ((grid, runs), (packed, short)):
+        back = batches_mod.landed(message, variant_of)
+        assert [i for i, _ in back] == [i for i, _ in sent]
+        for (_, a), (_, b) in zip(back, sent):
+            assert np.array_equal(a.time, b.time) and np.array_equal(a.data, b.data)
+        assert not np.shares_memory(back[0][1].time, back[1][1].time)
+        assert batches_mod.shipped_size(message)[0] == len(sent)
 
 def test_a_worker_imports_no_unit_parser_and_no_format_checker(sc, tmp_path):
     """A sweep worker runs concrete SI variants: unpacking a batch and running it must not

@@ -124,15 +124,19 @@ def ship(results: list) -> tuple:
     time and one data array, names and units once, each run's metrics beside, not its
     scenario dict (the client has the variant: :func:`landed` puts it back).  Pickled
     one by one (two arrays and several dicts each), 350 RunResults cost ~45 us a run
-    here and ~80 us in the client, which on a 2-core machine shares the workers' cores."""
+    here and ~80 us in the client, which on a 2-core machine shares the workers' cores.
+    Runs on one time grid (a sweep's usual case) send it once ("grid"): a sixth of
+    the bytes of bench_sweep.py's runs (5 recorded columns beside time)."""
     if not results:
         return ("runs", [])
     first = results[0][1]
     if any(r.names != first.names or r.units != first.units for _, r in results):
         return ("runs", results)
     meta = [(i, r.name, r.label, r.metrics, r.files, r.elapsed_s, len(r.time)) for i, r in results]
-    time_all = np.concatenate([r.time for _, r in results])
     data_all = np.concatenate([r.data for _, r in results])
+    if all(np.array_equal(r.time, first.time) for _, r in results):
+        return ("grid", first.names, first.units, meta, first.time, data_all)
+    time_all = np.concatenate([r.time for _, r in results])
     return ("packed", first.names, first.units, meta, time_all, data_all)
 
 
@@ -150,11 +154,12 @@ def landed(message: tuple, variant_of) -> list:
 
     if message[0] == "runs":
         return message[1]
-    _, names, units, meta, time_all, data_all = message
+    kind, names, units, meta, time_all, data_all = message
     out, at = [], 0
     for i, name, label, metrics, files, elapsed, n in meta:
         # copies, not views: a kept result must not hold its whole batch's arrays
-        t, d = time_all[at : at + n].copy(), data_all[at : at + n].copy()
+        t = time_all.copy() if kind == "grid" else time_all[at : at + n].copy()
+        d = data_all[at : at + n].copy()
         at += n
         res = RunResult(name, label, t, list(names), d, metrics, variant_of(i).as_dict(), files, elapsed, dict(units))
         out.append((i, res))

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import os
 from dataclasses import replace
+from functools import lru_cache
 from pathlib import Path
 
 try:
@@ -49,15 +50,24 @@ class FMUDepot(WorkerPlugin):
                 os.replace(tmp, p)
 
 
-def _on_worker(variant: Scenario, hashes: dict) -> Scenario:
-    """The variant with every FMU path replaced by this worker's copy (and its ModelInfo)."""
+@lru_cache(maxsize=256)
+def _worker_copy(folder: str, h: str):
+    """(path, ModelInfo) of this worker's copy of the FMU of content hash h: the file
+    never changes (it is named by its content), so it is read once per worker, not
+    looked up per run (model_info's cache stats the file: 3 FMUs a run)."""
     from wingflap.fmi.info import model_info
 
-    folder = Path(get_worker().local_directory) / "wingflap-fmus"
+    local = Path(folder) / "wingflap-fmus" / f"{h}.fmu"
+    return local, model_info(local)
+
+
+def _on_worker(variant: Scenario, hashes: dict) -> Scenario:
+    """The variant with every FMU path replaced by this worker's copy (and its ModelInfo)."""
+    folder = get_worker().local_directory
     fmus = {}
     for k, i in variant.fmus.items():
-        local = folder / f"{hashes[str(i.path)]}.fmu"
-        fmus[k] = replace(i, path=local, model=i.model if i.model is not None else model_info(local))
+        local, model = _worker_copy(folder, hashes[str(i.path)])
+        fmus[k] = replace(i, path=local, model=i.model if i.model is not None else model)
     return replace(variant, fmus=fmus)
 
 
