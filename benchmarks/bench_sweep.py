@@ -9,10 +9,11 @@ batches sized by their measured time (wingflap.cosim.batches.Batcher: guided
 self-scheduling, at most TARGET_BATCH_S of work each).
 
 The ceiling: --workers warm processes (imports and FMUs loaded) each running the same
---ceiling-runs runs at once, no dispatch: (one alone) / (slowest of the parallel copies) is
-the share of linear speedup this machine gives now (a shared or throttled VM gives less than
-its core count).  It is measured before, between and after the two parallel ways, and each
-way is compared with the mean of the two measurements beside it (other load drifts).
+--ceiling-runs runs at once and taking each in as the sweep's client does (its sha256), no
+dispatch: (one alone) / (slowest of the parallel copies) is the share of linear speedup
+this machine gives now (a shared or throttled VM gives less than its core count).  It is
+measured before, between and after the parallel ways, and each way is compared with the
+mean of the two measurements beside it (other load drifts).
 All of it is repeated --repeat times (the machine's noise is large: a ceiling measured
 twice a minute apart differed by 20 %); the table shows the first, the targets are
 judged on the medians.
@@ -20,10 +21,16 @@ Printed per way: wall time, speedup over serial, efficiency = speedup / workers,
 fraction of the ceiling (targets: local processes and Dask each >= 90 %), runs per second
 per core, the CPU seconds of the client and every worker (against the serial way's: what
 dispatch and contention add), and the client's RSS at every 10 % of the runs (flat:
-bounded memory).  The
-process pool is spawned by the timed call (its start-up is part of the cost, as for a
-user); the Dask cluster is started once, its first sweep (cold workers) and a second one
-(steady state) both shown.  Other load on the machine shows in the load average printed.
+bounded memory).
+Both parallel ways are shown twice, as a user meets them: the first sweep, which starts
+its workers (local processes: spawned by the timed call, as `wingflap run` does each
+time; Dask: workers started but new to wingflap), and the next one on the same workers
+(local processes: the pool the first left, wingflap.cosim.pool.kept; Dask: the same
+cluster); the targets are judged on the second (steady state), the first printed beside.
+Dask runs on two LocalClusters in turn: one with wingflap.cosim.cluster.SHORT_RUNS (the
+settings docs/scenarios.md gives for sweeps of short runs: the workers' profiler off, their
+monitors slower), on which the target is judged, and one with Dask's defaults.  A cluster's
+own start is not in any time.  Other load on the machine shows in the load average printed.
 
 Usage: python benchmarks/bench_sweep.py [--runs 10000] [--stop 0.5] [--workers N] [--ceiling-runs 1000]
        [--repeat 3]
@@ -58,12 +65,16 @@ def sweep_toml(stop: float, runs: int) -> str:
 
 
 def _runs_timed(variants) -> float:
-    """Seconds this process takes to run the variants one after another."""
+    """Seconds this process takes to run the variants one after another, each taken in
+    as digest_runs takes a sweep's (its data's sha256): the work of a sweep but its
+    dispatch."""
+    import hashlib
+
     from wingflap.cosim import master
 
     t0 = time.perf_counter()
     for v in variants:
-        master.run(v)
+        hashlib.sha256(master.run(v).data.tobytes()).hexdigest()
     return time.perf_counter() - t0
 
 
@@ -140,33 +151,49 @@ def repetition(variants, per: int, workers: int, with_serial: bool):
     ways = {}
     if with_serial:
         ways["serial (1 process)"] = (1, *digest_runs(variants, workers=1, desc="serial"), os.getloadavg()[0])
+    from wingflap.cosim import pool
+
     ceilings = [machine_ceiling(variants[:per], workers)]
-    ways[f"local processes ({workers})"] = (
+    pool.release()  # the first sweep spawns its workers, as `wingflap run` does
+    ways["local processes, first sweep"] = (
+        workers,
+        *digest_runs(variants, workers=workers, desc="processes, new"),
+        os.getloadavg()[0],
+    )
+    ways[f"local processes ({workers})"] = (  # on the workers the first one kept (pool.kept)
         workers,
         *digest_runs(variants, workers=workers, desc="processes"),
         os.getloadavg()[0],
     )
+    pool.release()
     ceilings.append(machine_ceiling(variants[:per], workers))
-    t_start, cluster = timed(
-        lambda: LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        )
-    )
-    client = Client(cluster)
-    try:
-        ways["dask, first sweep on new workers"] = (
-            workers,
-            *digest_runs(variants, scheduler=client, desc="dask, cold"),
-            os.getloadavg()[0],
-        )
-        ways[f"dask LocalCluster ({workers} workers)"] = (
-            workers,
-            *digest_runs(variants, scheduler=client, desc="dask"),
-            os.getloadavg()[0],
-        )
-    finally:
-        client.close()
-        cluster.close()
+    import dask
+
+    from wingflap.cosim.cluster import SHORT_RUNS
+
+    t_start = {}
+    for settings, config, suffix in (("short-run settings", SHORT_RUNS, ""), ("Dask's defaults", {}, ", defaults")):
+        with dask.config.set(config):  # a LocalCluster's workers take the client's config
+            t_start[settings], cluster = timed(
+                lambda: LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+                )
+            )
+            client = Client(cluster)
+            try:
+                ways[f"dask, first sweep on new workers{suffix}"] = (
+                    workers,
+                    *digest_runs(variants, scheduler=client, desc=f"dask, cold{suffix}"),
+                    os.getloadavg()[0],
+                )
+                ways[f"dask LocalCluster ({workers} workers){suffix}"] = (
+                    workers,
+                    *digest_runs(variants, scheduler=client, desc=f"dask{suffix}"),
+                    os.getloadavg()[0],
+                )
+            finally:
+                client.close()
+                cluster.close()
     ceilings.append(machine_ceiling(variants[:per], workers))
     return ways, ceilings, t_start
 
@@ -186,7 +213,12 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=10_000)
     ap.add_argument("--stop", type=float, default=0.5, help="s per run (1 ms steps)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--ceiling-runs", type=int, default=1000, help="runs per process of each ceiling measurement")
+    ap.add_argument(
+        "--ceiling-runs",
+        type=int,
+        default=None,
+        help="runs per process of each ceiling measurement (default: each worker's share of the sweep)",
+    )
     ap.add_argument("--repeat", type=int, default=3, help="measurements of every way (the targets use the median)")
     args = ap.parse_args(argv)
     from bench_peers import cpu_model
@@ -205,7 +237,9 @@ def main(argv=None) -> int:
         t_load, sc = timed(lambda: scenario.load(path, dist=dist))
         variants = sc.variants()
         load0 = os.getloadavg()[0]
-        per = max(1, min(len(variants), args.ceiling_runs))
+        # as long as each worker's share of the sweep: a VM's throughput over a 1-s burst
+        # and over the sweep's length differ (1,000 runs gave 80-98 % of linear a minute apart)
+        per = max(1, min(len(variants), args.ceiling_runs or len(variants) // args.workers))
         reps = [repetition(variants, per, args.workers, with_serial=(k == 0)) for k in range(args.repeat)]
     ways, ceilings, t_start = reps[0]
 
@@ -222,7 +256,7 @@ def main(argv=None) -> int:
     )
     print(
         f"scenario load (V_F, {args.runs} variants resolved): {t_load:.2f} s; "
-        f"LocalCluster start: {t_start:.2f} s (not in the dask times)"
+        "LocalCluster start: " + ", ".join(f"{v:.2f} s ({k})" for k, v in t_start.items()) + " (not in the dask times)"
     )
     print(
         f"machine ceiling: {args.workers} warm processes each running the same {per} runs at once, against one "
@@ -231,7 +265,7 @@ def main(argv=None) -> int:
         + " (before the processes, between them and dask, after dask)\n"
     )
     print(
-        f"{'way':<34} {'wall s':>8} {'speedup':>8} {'efficiency':>11} {'of ceiling':>11} {'runs/s/core':>12} "
+        f"{'way':<44} {'wall s':>8} {'speedup':>8} {'efficiency':>11} {'of ceiling':>11} {'runs/s/core':>12} "
         f"{'run s':>7} {'CPU s':>7} {'serial CPU / CPU':>17} {'load avg':>9}"
     )
     frac = {}
@@ -240,7 +274,7 @@ def main(argv=None) -> int:
         speedup = t_serial / t
         frac[name] = of_ceiling(name, args.runs, t, workers, ceilings, per)
         print(
-            f"{name:<34} {t:8.2f} {speedup:8.2f} {speedup / workers:10.0%} {frac[name]:10.0%} "
+            f"{name:<44} {t:8.2f} {speedup:8.2f} {speedup / workers:10.0%} {frac[name]:10.0%} "
             f"{args.runs / t / workers:12.1f} {np.mean(inside):7.4f} {cpu:7.2f} {cpu_serial / cpu:16.0%} {la:9.2f}"
         )
     print(
@@ -254,25 +288,28 @@ def main(argv=None) -> int:
     print(f"\nserial, processes and dask results identical (sha256 of every run's data): {identical}")
     print("client RSS (MiB) at every 10 % of the runs:")
     for name, (_w, _t, _d, rss, _i, _c, _la) in ways.items():
-        print(f"  {name:<34} " + " ".join(f"{m:.0f}" for _, m in rss))
+        print(f"  {name:<44} " + " ".join(f"{m:.0f}" for _, m in rss))
     p_key = f"local processes ({args.workers})"
     d_key = f"dask LocalCluster ({args.workers} workers)"
-    c_key = "dask, first sweep on new workers"
-    fr = {k: [of_ceiling(k, args.runs, w[k][1], w[k][0], c, per) for w, c, _ in reps] for k in (p_key, d_key, c_key)}
+    shown = [p_key, d_key, f"{d_key}, defaults", "local processes, first sweep", "dask, first sweep on new workers"]
+    shown.append("dask, first sweep on new workers, defaults")
+    fr = {k: [of_ceiling(k, args.runs, w[k][1], w[k][0], c, per) for w, c, _ in reps] for k in shown}
     print(f"\nof ceiling in each of {args.repeat} measurements (each way between its own two ceilings):")
     for k, v in fr.items():
-        print(f"  {k:<34} " + " ".join(f"{x:.0%}" for x in v) + f"   median {np.median(v):.0%}")
+        print(f"  {k:<44} " + " ".join(f"{x:.0%}" for x in v) + f"   median {np.median(v):.0%}")
     print("serial CPU / CPU in each measurement:")
     for k in fr:
         v = [cpu_serial / w[k][5] for w, _c, _t in reps]
-        print(f"  {k:<34} " + " ".join(f"{x:.0%}" for x in v) + f"   median {np.median(v):.0%}")
+        print(f"  {k:<44} " + " ".join(f"{x:.0%}" for x in v) + f"   median {np.median(v):.0%}")
     identical = identical and all(w[k][2] == serial[2] for w, _c, _t in reps for k in w)
     med = {k: float(np.median(v)) for k, v in fr.items()}
     ok = med[p_key] >= 0.9 and med[d_key] >= 0.9
     print(
-        f"targets (median >= 90 % of the machine's ceiling): processes {med[p_key]:.0%} "
-        f"{'met' if med[p_key] >= 0.9 else 'MISSED'}, dask {med[d_key]:.0%} "
-        f"{'met' if med[d_key] >= 0.9 else 'MISSED'} (dask's first sweep on new workers {med[c_key]:.0%}); "
+        f"targets (median >= 90 % of the machine's ceiling, the second sweep on the same workers): processes "
+        f"{med[p_key]:.0%} {'met' if med[p_key] >= 0.9 else 'MISSED'}, dask (cluster.SHORT_RUNS settings) "
+        f"{med[d_key]:.0%} {'met' if med[d_key] >= 0.9 else 'MISSED'}; with Dask's defaults "
+        f"{med[shown[2]]:.0%}; first sweeps: spawning their processes {med[shown[3]]:.0%}, on new dask "
+        f"workers {med[shown[4]]:.0%} ({med[shown[5]]:.0%} with the defaults); "
         f"results identical in every measurement: {identical}"
     )
     return 0 if identical and ok else 1

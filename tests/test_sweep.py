@@ -245,6 +245,69 @@ def test_worker_pool_runs_reports_errors_and_names_the_runs_of_a_dead_worker():
     pool.terminate()
 
 
+def test_a_kept_pool_serves_the_next_sweep_and_ends_on_error_release_or_idle(monkeypatch):
+    """pool.kept: the next sweep with the same key gets the same worker processes; one
+    with another key, or after an exception, gets new ones and the old end; release()
+    and KEEP_IDLE_S unused end them; a sweep while another holds the pool gets its own."""
+    from wingflap.cosim import pool as pool_mod
+
+    pool_mod.release()
+    made = []
+
+    def start(target=abs):
+        made.append(pool_mod.WorkerPool(1, target))
+        return made[-1]
+
+    def pids(p):
+        return [w.pid for w, _ in p.workers]
+
+    def sweep_on(key, target=abs, payload=-3):
+        got, items = [], iter([([0], payload)])
+        with pool_mod.kept(key, lambda: start(target)) as p:
+            p.run(lambda: next(items, None), lambda runs, out: got.append(out))
+        return p, got
+
+    first, got = sweep_on("a")
+    again, got2 = sweep_on("a")
+    assert again is first and got == got2 == [3] and len(made) == 1
+    other, _ = sweep_on("b")
+    assert other is not first and len(made) == 2
+    first.workers[0][0].join(30)
+    assert not first.alive()  # the pool of key "a" ended when "b" needed workers
+    with pytest.raises(TypeError):
+        sweep_on("b", payload="not a number")
+    assert not other.alive() and pool_mod._kept is None  # stopped at once, not kept
+    with pool_mod.kept("c", start) as busy:  # another sweep meanwhile: a pool of its own, closed after
+        with pool_mod.kept("c", start) as second:
+            assert second is not busy
+        assert not second.alive()
+    pool_mod.release()
+    assert not busy.alive()
+    monkeypatch.setattr(pool_mod, "KEEP_IDLE_S", 0.2)
+    idle, _ = sweep_on("d")
+    deadline = time.time() + 30
+    while idle.alive() and time.time() < deadline:
+        time.sleep(0.05)
+    assert not idle.alive() and pool_mod._kept is None
+
+
+def test_the_next_local_sweep_reuses_the_workers_and_gives_the_same_numbers(sc, serial):
+    """Two sweeps in a row in local processes: the second runs on the first's worker
+    processes (pool.kept), and both equal the serial runs bit for bit."""
+    from wingflap.cosim import pool as pool_mod
+
+    pool_mod.release()
+    variants = sc.variants()
+    one = sweep.run_variants(variants, workers=2)
+    kept_pids = [w.pid for w, _ in pool_mod._kept[1].workers]
+    two = sweep.run_variants(variants, workers=2)
+    assert [w.pid for w, _ in pool_mod._kept[1].workers] == kept_pids
+    for res in (one, two):
+        for x, y in zip(res, serial.results):
+            assert np.array_equal(x.data, y.data) and np.array_equal(x.time, y.time)
+    pool_mod.release()
+
+
 def test_an_exception_that_does_not_unpickle_reaches_the_client_by_name(sc):
     """ScenarioError(file, key, message) pickles but does not unpickle (pickle calls its
     __init__ with one argument): a worker raising it must still give the client its type,

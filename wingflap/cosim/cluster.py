@@ -26,6 +26,23 @@ except ImportError:  # one line naming the extra to install (wingflap.extras)
 from wingflap.cosim.batches import IN_FLIGHT, Batcher, fmu_hash, landed, pack, run_packed, shipped_size
 from wingflap.cosim.scenario import Scenario
 
+# Dask settings for a cluster that runs sweeps of short runs (docs/scenarios.md), set where
+# its workers start (dask.config.set before a LocalCluster, whose workers take the
+# client's config; a YAML file or DASK_* variables on each machine of another cluster).
+# A worker samples its task thread's stack every 10 ms for the dashboard's profile, and
+# measures its memory every 100 ms, its machine every 500 ms and its event loop every
+# 20 ms: beside runs of a millisecond that is CPU the runs lose (on the 2 cores of
+# bench_sweep.py: a 10,000-run sweep 9.1-10.6 s with Dask's defaults, 8.2-8.9 s with
+# these; the client process, where a LocalCluster's scheduler runs, 1.6-2.0 -> 1.3-1.5 s).
+# Nothing a sweep needs is lost: memory limits still act (within 1 s), the dashboard
+# shows coarser plots and no profile.
+SHORT_RUNS = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.admin.tick.interval": "200ms",
+}
+
 
 class FMUDepot(WorkerPlugin):
     """Puts FMU files (by content hash) into each worker's own directory."""

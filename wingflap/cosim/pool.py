@@ -25,6 +25,14 @@ memory and read straight into a new array here (:func:`send`, :func:`receive`).
 Connection.send/recv pickle a 6 MB batch in band, read it in chunks into a BytesIO and
 copy it again when unpickling: ~0.3 s of the client's CPU for bench_sweep.py's 10,000
 runs (240 MB), which on a 2-core machine the workers lose.
+
+A pool is kept for the next sweep of the same process (:func:`kept`) for
+KEEP_IDLE_S after a sweep that ended normally, as loky keeps its reusable
+executor's workers (300 s): a design loop or a notebook that runs many sweeps
+spawns its workers once (0.3 s on a 2-core machine: Python, numpy and the
+FMUs' loading, ~5 % of a 10,000-run sweep of 1 ms runs).  A kept worker loads
+an FMU file again when it changed (wingflap.fmi.adapter keys its libraries by
+path, modification time and GUID); it holds no state of a sweep beside that.
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ import queue
 import threading
 import traceback
 from collections import deque
+from contextlib import contextmanager
 from multiprocessing import get_context
 from multiprocessing.connection import wait
 
@@ -211,6 +220,10 @@ class WorkerPool:
         shown = ", ".join(map(str, runs[:8])) + (f" ... ({len(runs)} runs)" if len(runs) > 8 else "")
         return f"a worker process ended (exit code {p.exitcode}) while running run(s) {shown}"
 
+    def alive(self) -> bool:
+        """Whether every worker process is still running."""
+        return all(p.is_alive() for p, _ in self.workers)
+
     def close(self) -> None:
         """Let every worker finish and end."""
         for _p, conn in self.workers:
@@ -230,3 +243,69 @@ class WorkerPool:
         for p, conn in self.workers:
             p.join()
             conn.close()
+
+
+KEEP_IDLE_S = 300.0  # how long a pool is kept unused after a sweep (loky: 300 s)
+_kept = None  # (key, WorkerPool, the Timer that ends it) left by this process's last sweep
+_kept_lock = threading.Lock()  # held by the sweep using the kept pool
+
+
+@contextmanager
+def kept(key, start):
+    """A WorkerPool for one sweep: the one the previous sweep of this process left, if
+    it was made for the same key (worker count and target) and every worker is alive,
+    else ``start()``.  Kept for the next sweep KEEP_IDLE_S after this one ends
+    normally; stopped at once after an exception (Ctrl-C, SIGTERM, a failed run, a
+    dead worker).  A sweep that starts while another runs (another thread) gets a pool
+    of its own, closed after it.  Kept workers are daemons: they end with this process."""
+    global _kept
+    mine = _kept_lock.acquire(blocking=False)
+    pool = None
+    try:
+        if mine and _kept is not None:
+            old_key, old, timer = _kept
+            _kept = None
+            timer.cancel()
+            if old_key == key and old.alive():
+                pool = old
+            else:
+                old.close() if old.alive() else old.terminate()
+        if pool is None:
+            pool = start()
+        try:
+            yield pool
+        except BaseException:
+            pool.terminate()
+            raise
+        if mine:
+            timer = threading.Timer(KEEP_IDLE_S, _expire, args=(pool,))
+            timer.daemon = True
+            _kept = (key, pool, timer)
+            timer.start()
+        else:
+            pool.close()
+    finally:
+        if mine:
+            _kept_lock.release()
+
+
+def _expire(pool) -> None:
+    """The timer's end of a kept pool (unless a sweep has taken it meanwhile)."""
+    global _kept
+    with _kept_lock:
+        if _kept is None or _kept[1] is not pool or _kept[2] is not threading.current_thread():
+            return
+        _kept = None
+    pool.close()
+
+
+def release() -> None:
+    """End the pool kept for the next sweep now (its workers finish and exit)."""
+    global _kept
+    with _kept_lock:
+        if _kept is None:
+            return
+        _key, pool, timer = _kept
+        _kept = None
+    timer.cancel()
+    pool.close()

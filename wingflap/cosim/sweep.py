@@ -5,8 +5,9 @@ processes, or on a Dask cluster that shares no file system with the client.
 ``run_all(scenario, out_dir=None, workers=None, scheduler=None, plot=True) -> Summary``
 
 * one variant, or ``workers=1``: in this process;
-* ``workers`` local processes (default: all cores), spawned (every run loads
-  its FMUs afresh, no state is shared), one BLAS thread each;
+* ``workers`` local processes (default: all cores), spawned, one BLAS thread
+  each, and kept for this process's next sweep (pool.KEEP_IDLE_S; pool.release()
+  ends them): every run instantiates its FMUs afresh, no run's state is shared;
 * ``scheduler="tcp://host:port"`` (or a distributed.Client): a Dask cluster
   (wingflap.cosim.cluster).  The client sends what a
   run needs: each FMU once per worker, named by its content hash (a worker
@@ -139,7 +140,7 @@ def _local_runs(jobs, n, on_result):
     """Run [(index, variant)] in n spawned processes (wingflap.cosim.pool), in batches
     sized as results come back (batches.Batcher); on_result(index, result) here, per run."""
     from wingflap.cosim.batches import Batcher, landed, pack, run_packed, shipped_size
-    from wingflap.cosim.pool import WorkerPool
+    from wingflap.cosim.pool import WorkerPool, kept
 
     batcher = Batcher(jobs, n, in_flight=WorkerPool.DEPTH)
     variant_of = dict(jobs).__getitem__
@@ -156,14 +157,14 @@ def _local_runs(jobs, n, on_result):
         for i, res in landed(out[1], variant_of):
             on_result(i, res)
 
-    with _single_threaded_blas(), _children_ignore_sigint():
-        pool = WorkerPool(n, run_packed)
-    try:
+    def start():
+        with _single_threaded_blas(), _children_ignore_sigint():
+            return WorkerPool(n, run_packed)
+
+    # the workers of this process's previous sweep, if it left them (pool.kept);
+    # an exception (Ctrl-C, SIGTERM, a failed run) stops every worker at once
+    with kept((n, run_packed), start) as pool:
         pool.run(take, done, received)
-    except BaseException:
-        pool.terminate()  # Ctrl-C, SIGTERM or a failed run: stop every worker now
-        raise
-    pool.close()
 
 
 def _progress(total, desc):
