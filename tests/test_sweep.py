@@ -80,10 +80,21 @@ def test_processes_give_identical_results(sc, serial, tmp_path):
 
 
 def test_dask_cluster_gives_identical_results(sc, serial):
+    """On a LocalCluster started under cluster.SHORT_RUNS (docs/scenarios.md): the
+    workers have those settings (every key is one Dask knows: a misspelt key would be
+    ignored silently), and the runs equal the serial ones bit for bit."""
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(
+    import dask
+
+    from wingflap.cosim.cluster import SHORT_RUNS
+
+    assert all(dask.config.get(k, default=KeyError) is not KeyError for k in SHORT_RUNS)
+    with dask.config.set(SHORT_RUNS), distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
     ) as cluster:
+        with distributed.Client(cluster) as client:
+            seen = client.run(lambda: {k: dask.config.get(k) for k in SHORT_RUNS})
+        assert list(seen.values()) == [SHORT_RUNS] * 2
         _same(serial, sweep.run_all(sc, None, scheduler=cluster.scheduler_address))
 
 
