@@ -89,9 +89,12 @@ def test_dask_cluster_gives_identical_results(sc, serial):
     from wingflap.cosim.cluster import SHORT_RUNS
 
     assert all(dask.config.get(k, default=KeyError) is not KeyError for k in SHORT_RUNS)
-    with dask.config.set(SHORT_RUNS), distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-    ) as cluster:
+    with (
+        dask.config.set(SHORT_RUNS),
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+    ):
         with distributed.Client(cluster) as client:
             seen = client.run(lambda: {k: dask.config.get(k) for k in SHORT_RUNS})
         assert list(seen.values()) == [SHORT_RUNS] * 2
@@ -131,7 +134,6 @@ def test_batcher_sizes_batches_by_measured_time_and_shrinks_them_at_the_end():
     assert len(big.take()) == batches_mod.MAX_BATCH_BYTES // (1 << 20)
 
 
-
 def test_a_batch_sends_a_common_time_grid_once_and_different_grids_whole(serial, sc):
     """batches.ship / landed: runs on one grid travel as one time vector ("grid"); a batch
     whose runs have different grids (here one cut short) travels whole ("packed"); both
@@ -151,6 +153,7 @@ def test_a_batch_sends_a_common_time_grid_once_and_different_grids_whole(serial,
             assert np.array_equal(a.time, b.time) and np.array_equal(a.data, b.data)
         assert not np.shares_memory(back[0][1].time, back[1][1].time)
         assert batches_mod.shipped_size(message)[0] == len(sent)
+
 
 def test_a_worker_imports_no_unit_parser_and_no_format_checker(sc, tmp_path):
     """A sweep worker runs concrete SI variants: unpacking a batch and running it must not
