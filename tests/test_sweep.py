@@ -152,7 +152,11 @@ def test_a_batch_sends_a_common_time_grid_once_and_different_grids_whole(serial,
         for (_, a), (_, b) in zip(back, sent):
             assert np.array_equal(a.time, b.time) and np.array_equal(a.data, b.data)
         assert not np.shares_memory(back[0][1].time, back[1][1].time)
-        assert batches_mod.shipped_size(message)[0] == len(sent)
+        # what the client holds once it has given each run its own arrays
+        held = sum(r.time.nbytes + r.data.nbytes for _, r in back)
+        assert batches_mod.shipped_size(message) == (len(sent), held)
+    with pytest.raises(ValueError, match="unknown kind 'future'"):
+        batches_mod.landed(("future", *grid[1:]), variant_of)
 
 
 def test_a_worker_imports_no_unit_parser_and_no_format_checker(sc, tmp_path):
@@ -303,6 +307,46 @@ def test_a_kept_pool_serves_the_next_sweep_and_ends_on_error_release_or_idle(mon
     while idle.alive() and time.time() < deadline:
         time.sleep(0.05)
     assert not idle.alive() and pool_mod._kept is None
+
+
+def test_kept_workers_are_closed_at_exit_and_remove_the_fmus_they_unzipped(sc, dist, tmp_path):
+    """A process that ends with a kept pool closes its workers before multiprocessing
+    would kill them (SIGTERM skips their atexit clean-up): the FMUs they unzipped into
+    the temporary directory are gone after it exits, and were there before."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    code = (
+        "import tempfile, pathlib\n"
+        "from wingflap.cosim import scenario, sweep\n"
+        f"sc = scenario.load({str(sc.file)!r}, dist={str(dist)!r})\n"
+        "sweep.run_variants(sc.variants(), workers=2)\n"
+        "print(len(list(pathlib.Path(tempfile.gettempdir()).glob('*/modelDescription.xml'))))\n"
+    )
+    env = {**os.environ, "TMPDIR": str(tmp)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert int(out.stdout.split()[-1]) >= 6  # 3 FMUs unzipped by each of the 2 workers
+    assert list(tmp.glob("*/modelDescription.xml")) == []
+
+
+def test_an_fmu_replaced_keeping_its_modification_time_is_read_again(dist, tmp_path):
+    """A kept worker's caches (modelDescription, unzipped folder) know a file by
+    info.file_stamp, not by its modification time alone: an FMU copied over another
+    with the old time kept (cp -p, rsync -a) is read again."""
+    import shutil as sh
+
+    from wingflap.fmi import adapter, info
+
+    x = tmp_path / "x.fmu"
+    sh.copyfile(dist / "WingFlap.fmu", x)
+    before, folder = info.model_info(x), adapter.extract(x)
+    stamp = x.stat().st_mtime_ns
+    sh.copyfile(dist / "VelocityFeedback.fmu", x)
+    os.utime(x, ns=(stamp, stamp))
+    assert x.stat().st_mtime_ns == stamp
+    assert before.model_identifier == "WingFlap"
+    assert info.model_info(x).model_identifier == "VelocityFeedback"
+    assert adapter.extract(x) != folder
 
 
 def test_the_next_local_sweep_reuses_the_workers_and_gives_the_same_numbers(sc, serial):

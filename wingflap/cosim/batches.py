@@ -144,7 +144,9 @@ def shipped_size(message: tuple) -> tuple:
     """(runs, bytes of their histories) of a :func:`ship` message (what a Batcher measures)."""
     if message[0] == "runs":
         return len(message[1]), sum(r.time.nbytes + r.data.nbytes for _, r in message[1])
-    return len(message[3]), message[4].nbytes + message[5].nbytes
+    runs = len(message[3])
+    grids = runs if message[0] == "grid" else 1  # the client gives each run its own copy
+    return runs, grids * message[4].nbytes + message[5].nbytes
 
 
 def landed(message: tuple, variant_of) -> list:
@@ -155,6 +157,8 @@ def landed(message: tuple, variant_of) -> list:
     if message[0] == "runs":
         return message[1]
     kind, names, units, meta, time_all, data_all = message
+    if kind not in ("grid", "packed"):  # a worker of another wingflap version
+        raise ValueError(f"a batch of results of unknown kind {kind!r} (is the worker's wingflap another version?)")
     out, at = [], 0
     for i, name, label, metrics, files, elapsed, n in meta:
         # copies, not views: a kept result must not hold its whole batch's arrays

@@ -32,7 +32,9 @@ executor's workers (300 s): a design loop or a notebook that runs many sweeps
 spawns its workers once (0.3 s on a 2-core machine: Python, numpy and the
 FMUs' loading, ~5 % of a 10,000-run sweep of 1 ms runs).  A kept worker loads
 an FMU file again when it changed (wingflap.fmi.adapter keys its libraries by
-path, modification time and GUID); it holds no state of a sweep beside that.
+path, info.file_stamp and GUID); it holds no state of a sweep beside that.
+At exit the kept workers are closed, not killed, so that they remove the FMUs
+they unzipped.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ import threading
 import traceback
 from collections import deque
 from contextlib import contextmanager
-from multiprocessing import get_context
+from multiprocessing import get_context, util
 from multiprocessing.connection import wait
 
 
@@ -132,8 +134,8 @@ def _serve(conn, target):
         except Exception as e:
             reply = _error_reply(e)
         outbox.put(reply)
+        batch = reply = None  # an idle worker holds neither (a batch's results: up to 16 MiB)
         if first:
-            del reply
             gc.collect()
             gc.freeze()
             first = False
@@ -224,15 +226,19 @@ class WorkerPool:
         """Whether every worker process is still running."""
         return all(p.is_alive() for p, _ in self.workers)
 
-    def close(self) -> None:
-        """Let every worker finish and end."""
+    def close(self, timeout: float | None = None) -> None:
+        """Let every worker finish and end (one still running after timeout seconds
+        is terminated)."""
         for _p, conn in self.workers:
             try:
                 conn.send(None)
             except OSError:
                 pass
         for p, conn in self.workers:
-            p.join()
+            p.join(timeout)
+            if p.is_alive():
+                p.terminate()
+                p.join()
             conn.close()
 
     def terminate(self) -> None:
@@ -246,30 +252,34 @@ class WorkerPool:
 
 
 KEEP_IDLE_S = 300.0  # how long a pool is kept unused after a sweep (loky: 300 s)
-_kept = None  # (key, WorkerPool, the Timer that ends it) left by this process's last sweep
-_kept_lock = threading.Lock()  # held by the sweep using the kept pool
+_state = threading.Lock()  # guards the two below, held only for a moment
+_kept = None  # (key, WorkerPool, the Timer that ends it): idle, left by this process's last sweep
+_in_use = False  # a sweep runs on the pool that will be kept after it
 
 
 @contextmanager
 def kept(key, start):
     """A WorkerPool for one sweep: the one the previous sweep of this process left, if
-    it was made for the same key (worker count and target) and every worker is alive,
-    else ``start()``.  Kept for the next sweep KEEP_IDLE_S after this one ends
-    normally; stopped at once after an exception (Ctrl-C, SIGTERM, a failed run, a
-    dead worker).  A sweep that starts while another runs (another thread) gets a pool
-    of its own, closed after it.  Kept workers are daemons: they end with this process."""
-    global _kept
-    mine = _kept_lock.acquire(blocking=False)
-    pool = None
+    it was made for the same key and every worker is alive, else ``start()``.  Kept
+    for the next sweep KEEP_IDLE_S after this one ends normally; stopped at once after
+    an exception (Ctrl-C, SIGTERM, a failed run, a dead worker).  A sweep that starts
+    while another runs (another thread) gets a pool of its own, closed after it.  The
+    kept workers are closed (not killed: they remove their unzipped FMUs) when this
+    process exits, before multiprocessing terminates its daemon children."""
+    global _kept, _in_use
+    with _state:
+        mine, taken = not _in_use, None
+        if mine:
+            _in_use, taken, _kept = True, _kept, None
     try:
-        if mine and _kept is not None:
-            old_key, old, timer = _kept
-            _kept = None
+        pool = None
+        if taken is not None:
+            old_key, old, timer = taken
             timer.cancel()
             if old_key == key and old.alive():
                 pool = old
             else:
-                old.close() if old.alive() else old.terminate()
+                old.close(timeout=10)
         if pool is None:
             pool = start()
         try:
@@ -277,35 +287,42 @@ def kept(key, start):
         except BaseException:
             pool.terminate()
             raise
-        if mine:
-            timer = threading.Timer(KEEP_IDLE_S, _expire, args=(pool,))
-            timer.daemon = True
-            _kept = (key, pool, timer)
-            timer.start()
-        else:
+        if not mine:
             pool.close()
+            return
+        timer = threading.Timer(KEEP_IDLE_S, _expire, args=(pool,))
+        timer.daemon = True
+        with _state:
+            _kept = (key, pool, timer)
+        timer.start()
     finally:
         if mine:
-            _kept_lock.release()
+            with _state:
+                _in_use = False
 
 
 def _expire(pool) -> None:
     """The timer's end of a kept pool (unless a sweep has taken it meanwhile)."""
     global _kept
-    with _kept_lock:
+    with _state:
         if _kept is None or _kept[1] is not pool or _kept[2] is not threading.current_thread():
             return
         _kept = None
-    pool.close()
+    pool.close(timeout=10)
 
 
 def release() -> None:
-    """End the pool kept for the next sweep now (its workers finish and exit)."""
+    """End the pool kept for the next sweep now (its workers finish and exit); a sweep
+    running meanwhile keeps its own pool after it."""
     global _kept
-    with _kept_lock:
-        if _kept is None:
-            return
-        _key, pool, timer = _kept
-        _kept = None
-    timer.cancel()
-    pool.close()
+    with _state:
+        taken, _kept = _kept, None
+    if taken is not None:
+        taken[2].cancel()
+        taken[1].close(timeout=10)
+
+
+# At exit, before multiprocessing's own exit function terminates daemon children
+# (SIGTERM: their atexit handlers, which delete the FMUs they unzipped, would not run):
+# multiprocessing runs finalizers of priority >= 0 first.
+_at_exit = util.Finalize(None, release, exitpriority=10)

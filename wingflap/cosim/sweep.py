@@ -38,6 +38,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from glob import escape as glob_escape
@@ -89,8 +90,6 @@ def _children_ignore_sigint():
     not in a Pool initializer, because a worker still importing when Ctrl-C comes
     would print a KeyboardInterrupt traceback (an ignored disposition survives
     exec, and Python then installs no KeyboardInterrupt handler of its own)."""
-    import threading
-
     if threading.current_thread() is not threading.main_thread():
         yield  # signal.signal works only there; the caller owns Ctrl-C
         return
@@ -101,14 +100,16 @@ def _children_ignore_sigint():
         signal.signal(signal.SIGINT, previous)
 
 
+_BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 @contextmanager
 def _single_threaded_blas():
     """Spawned workers inherit this environment: one BLAS thread each, so that
     n workers on n cores do not oversubscribe them (OpenBLAS starts a thread per
     core in every process). A value the user set is kept."""
-    names = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-    saved = {k: os.environ.get(k) for k in names}
-    for k in names:
+    saved = {k: os.environ.get(k) for k in _BLAS_THREADS}
+    for k in _BLAS_THREADS:
         os.environ.setdefault(k, "1")
     try:
         yield
@@ -161,9 +162,15 @@ def _local_runs(jobs, n, on_result):
         with _single_threaded_blas(), _children_ignore_sigint():
             return WorkerPool(n, run_packed)
 
-    # the workers of this process's previous sweep, if it left them (pool.kept);
-    # an exception (Ctrl-C, SIGTERM, a failed run) stops every worker at once
-    with kept((n, run_packed), start) as pool:
+    # the workers of this process's previous sweep, if it left them (pool.kept) and they
+    # were started alike: the same working directory (relative FMU paths), BLAS threads
+    # and Ctrl-C disposition; an exception (Ctrl-C, SIGTERM, a failed run) stops them at once
+    started_as = (
+        os.getcwd(),
+        tuple(os.environ.get(k) for k in _BLAS_THREADS),
+        threading.current_thread() is threading.main_thread(),
+    )
+    with kept((n, run_packed, started_as), start) as pool:
         pool.run(take, done, received)
 
 

@@ -46,6 +46,7 @@ import shutil
 from pathlib import Path
 
 from wingflap.extras import require
+from wingflap.fmi.info import file_stamp
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 LOG_LINES = 50  # an FMU's log lines kept (the messages of a RunError quote the last ones)
@@ -62,11 +63,11 @@ def status_name(status) -> str:
 
 
 def extract(path) -> str:
-    """Unzip an FMU once per process (per path and modification time); the folder."""
+    """Unzip an FMU once per process (per path and info.file_stamp); the folder."""
     from fmpy import extract as _extract
 
     path = Path(path)
-    key = (str(path.resolve()), path.stat().st_mtime)
+    key = (str(path.resolve()), file_stamp(path))
     if key not in _UNZIPPED:
         _UNZIPPED[key] = _extract(str(path))
     return _UNZIPPED[key]
@@ -148,7 +149,7 @@ def forget_callbacks(key, name: str, log: list) -> None:
 # Loaded FMU libraries are kept for the next instance of the same file (a sweep,
 # a long-lived Dask worker): fmpy's FMU2Slave costs ~10 ms to set up (it wraps
 # every fmi2 function), and a dlopen/dlclose per run grew a worker's memory by a
-# few kB per run.  Keyed by file, modification time and GUID: a rebuilt FMU is a
+# few kB per run.  Keyed by file, info.file_stamp and GUID: a rebuilt FMU is a
 # new library.  Several idle objects of one file hold one dlopen (reference-counted).
 _LIBRARIES: dict = {}  # key -> [idle fmpy FMU2Slave objects, their library loaded]
 
@@ -162,7 +163,7 @@ def _acquire(path, guid: str, model_identifier: str, instance_name: str, fmi_ver
         from fmpy.fmi2 import FMU2Slave as slave
 
     p = os.path.abspath(path)
-    key = (p, os.path.getmtime(p), guid, fmi_version)
+    key = (p, file_stamp(p), guid, fmi_version)
     idle = _LIBRARIES.setdefault(key, [])
     if idle:
         fmu = idle.pop()

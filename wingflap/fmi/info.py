@@ -1,5 +1,5 @@
 """What the toolkit needs to know of an FMU's interface, read from its
-modelDescription.xml with fmpy (cached on path and modification time).
+modelDescription.xml with fmpy (cached on path and file_stamp).
 
 FMI 2.0 and FMI 3.0 descriptions read into the same :class:`ModelInfo`: an FMI
 3.0 Float64 variable is a "Real", an Int32 an "Integer" (the interface types
@@ -52,8 +52,17 @@ class ModelInfo:
         return [n for n, v in self.variables.items() if causality is None or v.causality in causality]
 
 
+def file_stamp(path: str) -> tuple:
+    """(modification time in ns, size, inode) of a file: what tells an FMU rebuilt or
+    replaced at the same path from the one read before (a copy that keeps the
+    modification time, cp -p or rsync -a, still differs in size or inode nearly always),
+    for caches that live as long as a process: a kept sweep worker's, a Dask worker's."""
+    st = os.stat(path)
+    return st.st_mtime_ns, st.st_size, st.st_ino
+
+
 @lru_cache(maxsize=64)
-def _model_info_cached(path: str, mtime: float) -> ModelInfo:
+def _model_info_cached(path: str, stamp: tuple) -> ModelInfo:
     from fmpy import read_model_description
 
     md = read_model_description(path)
@@ -113,9 +122,9 @@ _FMI3_TYPES = {
 
 
 def model_info(path) -> ModelInfo:
-    """Interface of an FMU (cached on path and modification time)."""
+    """Interface of an FMU (cached on path and :func:`file_stamp`)."""
     p = os.path.abspath(path)
-    return _model_info_cached(p, os.path.getmtime(p))
+    return _model_info_cached(p, file_stamp(p))
 
 
 # ------------------------------------------------------------ the binary
@@ -166,7 +175,7 @@ def check_elf(data: bytes, what: str) -> None:
 
 
 @lru_cache(maxsize=64)
-def _binary_checked(path: str, mtime: float, model_identifier: str, platform: str = PLATFORM) -> None:
+def _binary_checked(path: str, stamp: tuple, model_identifier: str, platform: str = PLATFORM) -> None:
     import zipfile
 
     member = f"binaries/{platform}/{model_identifier}{_NATIVE.suffix}"
@@ -186,4 +195,4 @@ def check_binary(path, model_identifier: str, fmi_version: str = "2.0") -> None:
     FMI 3.0: binaries/x86_64-linux/) can be handed to dlopen safely."""
     p = os.path.abspath(path)
     platform = PLATFORM_FMI3 if str(fmi_version).startswith("3") else PLATFORM
-    _binary_checked(p, os.path.getmtime(p), model_identifier, platform)
+    _binary_checked(p, file_stamp(p), model_identifier, platform)
