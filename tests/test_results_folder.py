@@ -213,7 +213,9 @@ def test_interrupt_keeps_the_old_results_and_the_finished_runs(tmp_path, dist, s
     out = tmp_path / "out"
     out.mkdir()
     (out / "old.txt").write_text("previous result set")
-    text = write(tmp_path, num=12, stop=1.0)
+    # runs of 10 s at 1 ms: each takes the client ~0.1 s to write, so the signal below
+    # comes while runs are still arriving (with 1 s runs a whole sweep could be in first)
+    text = write(tmp_path, num=12, stop=10.0)
     child = subprocess.Popen(
         [
             sys.executable,
@@ -257,6 +259,31 @@ def test_interrupt_keeps_the_old_results_and_the_finished_runs(tmp_path, dist, s
     assert note["interrupted_by"] == signal.Signals(sig).name
     assert len([p for p in kept.iterdir() if p.suffix == ".csv"]) == note["runs_done"]
     assert not list(tmp_path.glob(".out.partial-*"))
+
+
+def test_ctrl_c_while_the_summary_is_written_keeps_every_run(tmp_path, dist, monkeypatch):
+    """Ctrl-C after the last run but before the summary is complete: every run is kept
+    (whole, in out.incomplete/, the summary's partial files left out), the old set stays,
+    and the error counts all of them done."""
+    from wingflap.cosim import outputs
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "old.txt").write_text("previous result set")
+
+    def half_written(sc, results, folder, **kw):
+        (folder / "summary.csv").write_text("label,")  # cut short by the Ctrl-C
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(outputs, "write_summary", half_written)
+    with pytest.raises(sweep.Interrupted, match="interrupted: 3 of 3 runs done") as e:
+        sweep.run_all(scenario.load(write(tmp_path, num=3), dist=dist), out, workers=1)
+    assert files_of(out) == {"old.txt"}
+    kept = e.value.kept
+    note = json.loads((kept / "INCOMPLETE.json").read_text())
+    assert note["runs_done"] == note["runs_total"] == 3 and note["missing"] == []
+    assert sorted(p.suffix for p in kept.iterdir()) == [".csv"] * 3 + [".json"] * 4  # 3 runs + the note
+    assert not (kept / "summary.csv").exists()
 
 
 def test_exchange_falls_back_to_rename_aside(tmp_path, monkeypatch):

@@ -36,6 +36,7 @@ FMUs' contents), are not run again.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import sys
 import threading
@@ -276,10 +277,20 @@ def run_all(
                 raise
             done.append(i)
 
+        runs_only = None  # the folder's files once every run is in: what Ctrl-C keeps after that
         try:
             results = run_variants(variants, workers, scheduler, desc=sc.name, on_result=write)
+            runs_only = set(folder.path.iterdir())
+            summary = Summary(results)
+            summary.rows = _outputs.summary_rows(sc, results)
+            summary.files = _outputs.write_summary(
+                sc, results, folder.path, plot=plot and not single, final=folder.target, rows=summary.rows
+            )
         except (KeyboardInterrupt, Terminated) as e:
             sig = signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT
+            if runs_only is not None:  # while the summary was written: the runs are kept whole, not it
+                for f in set(folder.path.iterdir()) - runs_only:
+                    shutil.rmtree(f) if f.is_dir() else f.unlink()
             kept = None
             if done:
                 kept = folder.keep_incomplete(
@@ -292,11 +303,6 @@ def run_all(
                     }
                 )
             raise Interrupted(len(done), len(variants), kept, sig) from None
-        summary = Summary(results)
-        summary.rows = _outputs.summary_rows(sc, results)
-        summary.files = _outputs.write_summary(
-            sc, results, folder.path, plot=plot and not single, final=folder.target, rows=summary.rows
-        )
         folder.commit()
     return summary
 
@@ -353,7 +359,6 @@ def _resumable(out: Path):
 def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, resume: bool) -> Summary:
     import hashlib
     import json
-    import shutil
 
     from wingflap.cosim.batches import fmu_hash, run_key
     from wingflap.cosim.scenario import ScenarioError
@@ -418,6 +423,8 @@ def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, res
 
         try:
             run_variants(variants, workers, scheduler, desc=sc.name, on_result=arrived, keep=False, skip=skip)
+            # in the try too: until its last step finish keeps the parts that --resume adopts
+            files = {k: str(folder.target / Path(v).name) for k, v in writer.finish(manifest).items()}
         except BaseException as e:
             # whole runs only: flush the buffered ones, keep the store for --resume
             writer.flush()
@@ -438,7 +445,6 @@ def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, res
             if isinstance(e, (KeyboardInterrupt, Terminated)):
                 raise Interrupted(done, len(variants), kept, sig, resumable=True) from None
             raise
-        files = {k: str(folder.target / Path(v).name) for k, v in writer.finish(manifest).items()}
         if plot and sc.sweep is not None and len(sc.sweep.points) > 1:
             table = _store.summary_table(folder.path)
             columns = {}
