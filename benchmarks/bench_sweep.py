@@ -64,17 +64,21 @@ def sweep_toml(stop: float, runs: int) -> str:
     )
 
 
-def _runs_timed(variants) -> float:
-    """Seconds this process takes to run the variants one after another, each taken in
-    as digest_runs takes a sweep's (its data's sha256): the work of a sweep but its
-    dispatch."""
+def digest(result) -> str:
+    """How every way takes a run in (the ceiling's processes too): its data's sha256."""
     import hashlib
 
+    return hashlib.sha256(result.data.tobytes()).hexdigest()
+
+
+def _runs_timed(variants) -> float:
+    """Seconds this process takes to run the variants one after another, each taken in
+    as digest_runs takes a sweep's (:func:`digest`): the work of a sweep but its dispatch."""
     from wingflap.cosim import master
 
     t0 = time.perf_counter()
     for v in variants:
-        hashlib.sha256(master.run(v).data.tobytes()).hexdigest()
+        digest(master.run(v))
     return time.perf_counter() - t0
 
 
@@ -103,15 +107,13 @@ def digest_runs(variants, **kw):
     """Run the variants through run_variants keeping only a digest per run; the client's
     RSS (MiB) at every 10 % of the arrivals.
     -> (wall s, {index: digest}, [(done, MiB)], [run s], CPU s of client and workers)"""
-    import hashlib
-
     from wingflap.cosim import sweep
 
     digests, rss, inside = {}, [(0, rss_mib())], []
     step = max(1, len(variants) // 10)
 
     def arrived(i, res):
-        digests[i] = hashlib.sha256(res.data.tobytes()).hexdigest()
+        digests[i] = digest(res)
         inside.append(res.elapsed_s)
         if len(digests) % step == 0:
             rss.append((len(digests), rss_mib()))

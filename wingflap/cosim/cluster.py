@@ -79,12 +79,13 @@ def _worker_copy(folder: str, h: str):
 
 
 def _on_worker(variant: Scenario, hashes: dict) -> Scenario:
-    """The variant with every FMU path replaced by this worker's copy (and its ModelInfo)."""
+    """The variant (sent without ModelInfo: batches.pack(models=False)) with every FMU
+    path replaced by this worker's copy and its ModelInfo."""
     folder = get_worker().local_directory
     fmus = {}
     for k, i in variant.fmus.items():
         local, model = _worker_copy(folder, hashes[str(i.path)])
-        fmus[k] = replace(i, path=local, model=i.model if i.model is not None else model)
+        fmus[k] = replace(i, path=local, model=model)
     return replace(variant, fmus=fmus)
 
 
