@@ -82,7 +82,8 @@ def test_processes_give_identical_results(sc, serial, tmp_path):
 def test_dask_cluster_gives_identical_results(sc, serial):
     """On a LocalCluster started under cluster.SHORT_RUNS (docs/scenarios.md): the
     workers have those settings (every key is one Dask knows: a misspelt key would be
-    ignored silently), and the runs equal the serial ones bit for bit."""
+    ignored silently), and the runs equal the serial ones bit for bit (the sweep's own
+    client is made under them too, so its results come straight from the workers)."""
     distributed = pytest.importorskip("distributed")
     import dask
 

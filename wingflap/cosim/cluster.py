@@ -27,8 +27,9 @@ from wingflap.cosim.batches import IN_FLIGHT, Batcher, fmu_hash, landed, pack, r
 from wingflap.cosim.scenario import Scenario
 
 # Dask settings for a cluster that runs sweeps of short runs (docs/scenarios.md), set where
-# its workers start (dask.config.set before a LocalCluster, whose workers take the
-# client's config; a YAML file or DASK_* variables on each machine of another cluster).
+# its workers start and where the client connects (dask.config.set before a LocalCluster
+# and its Client: its workers take the client's config; a YAML file or DASK_* variables
+# on each machine of another cluster).
 # A worker samples its task thread's stack every 10 ms for the dashboard's profile, and
 # measures its memory every 100 ms, its machine every 500 ms and its event loop every
 # 20 ms: beside runs of a millisecond that is CPU the runs lose (on the 2 cores of
@@ -36,11 +37,17 @@ from wingflap.cosim.scenario import Scenario
 # these; the client process, where a LocalCluster's scheduler runs, 1.6-2.0 -> 1.3-1.5 s).
 # Nothing a sweep needs is lost: memory limits still act (within 1 s), the dashboard
 # shows coarser plots and no profile.
+# One is the client's: it fetches results from the workers, not through the scheduler,
+# which would take in and send out every byte again (in a LocalCluster the scheduler is
+# in the client's process: 40 results of 6 MB cost that process 1.0 s of CPU, directly
+# 0.62 s). It needs the workers reachable from the client (a LocalCluster, one network);
+# behind a gateway that forwards only the scheduler, leave it out.
 SHORT_RUNS = {
     "distributed.worker.profile.enabled": False,
     "distributed.worker.memory.monitor-interval": "1s",
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.admin.tick.interval": "200ms",
+    "distributed.client.direct-to-workers": True,
 }
 
 
