@@ -31,6 +31,12 @@ Dask runs on two LocalClusters in turn: one with wingflap.cosim.cluster.SHORT_RU
 settings docs/scenarios.md gives for sweeps of short runs: the workers' profiler off, their
 monitors slower), on which the target is judged, and one with Dask's defaults.  A cluster's
 own start is not in any time.  Other load on the machine shows in the load average printed.
+Dask's own floor, measured on the SHORT_RUNS cluster after its sweep: null batches of the
+sweep's shape (each run's CPU time, as one warm process alone takes it, spun on the task's
+thread; its results' bytes sent back; batched and kept in flight as the sweep's are) with
+no wingflap code and a client that takes nothing in: the share of linear that Dask itself
+leaves here (its work is known exactly, so no ceiling is needed), an upper bound for any
+code on it (real runs also slow each other on the cores; a spin does not).
 
 Usage: python benchmarks/bench_sweep.py [--runs 10000] [--stop 0.5] [--workers N] [--ceiling-runs 1000]
        [--repeat 3]
@@ -125,6 +131,44 @@ def digest_runs(variants, **kw):
     return wall, digests, rss, inside, cpu_seconds() - cpu0
 
 
+def _null_batch(runs: int, run_s: float, run_bytes: int, grid_bytes: int):
+    """A batch of :func:`dask_floor`: the CPU time of ``runs`` runs spun on this thread and
+    results of their size (a time grid once, as batches.ship sends it); no wingflap code."""
+    t0 = time.thread_time()
+    while time.thread_time() - t0 < runs * run_s:
+        pass
+    return runs, runs * run_s, (np.ones(runs * run_bytes // 8), np.ones(grid_bytes // 8))
+
+
+def dask_floor(client, runs: int, run_s: float, run_bytes: int, grid_bytes: int) -> float:
+    """Null batches of a sweep's shape on a Dask client: ``runs`` runs of ``run_s`` CPU
+    seconds and ``run_bytes`` of results each, batched (batches.Batcher) and kept IN_FLIGHT
+    per worker thread as wingflap.cosim.cluster.run_on_cluster does, the client taking
+    nothing in: -> their work / (worker threads x wall), the share of linear that Dask itself
+    leaves such a sweep here (its own work is known exactly: CPU time, spun)."""
+    from distributed import as_completed
+
+    from wingflap.cosim.batches import IN_FLIGHT, Batcher
+
+    threads = sum(client.nthreads().values())
+    batcher = Batcher(list(range(runs)), threads)
+    running = as_completed(with_results=True)
+
+    def submit():
+        batch = batcher.take()
+        if batch:
+            running.add(client.submit(_null_batch, len(batch), run_s, run_bytes, grid_bytes, pure=False))
+        return bool(batch)
+
+    t0 = time.perf_counter()
+    for _ in range(IN_FLIGHT * threads):
+        submit()
+    for _f, (n, seconds, (data, grid)) in running:
+        batcher.measured(seconds, n, data.nbytes + grid.nbytes)
+        submit()
+    return runs * run_s / threads / (time.perf_counter() - t0)
+
+
 def cpu_seconds() -> float:
     """CPU seconds used so far by this process (every thread: a LocalCluster's scheduler
     runs here), by its children that ended (a sweep's worker processes) and by those
@@ -145,9 +189,11 @@ def cpu_seconds() -> float:
     return own + ended.ru_utime + ended.ru_stime + alive
 
 
-def repetition(variants, per: int, workers: int, with_serial: bool):
-    """One measurement of every way, each between two ceiling measurements:
-    -> (ways {name: (workers, wall s, digests, rss, run times, load)}, [3 ceilings], cluster start s)."""
+def repetition(variants, per: int, workers: int, with_serial: bool, shape: tuple):
+    """One measurement of every way, each between two ceiling measurements, and of Dask's
+    floor (:func:`dask_floor`; shape: bytes of one run's results and of its time grid):
+    -> (ways {name: (workers, wall s, digests, rss, run times, load)}, [3 ceilings],
+    cluster start s, {direct: (Dask's floor as a share of linear, client process CPU s)})."""
     from distributed import Client, LocalCluster
 
     ways = {}
@@ -193,11 +239,21 @@ def repetition(variants, per: int, workers: int, with_serial: bool):
                     *digest_runs(variants, scheduler=client, desc=f"dask{suffix}"),
                     os.getloadavg()[0],
                 )
+                if not suffix:  # Dask's own cost of this sweep, on the same workers
+                    run_s = ceilings[1][1] / per  # one run alone, taken in (digest)
+                    floor = {}
+                    # as SHORT_RUNS has it (results straight from the workers), then
+                    # through the scheduler (Dask's default), which is in this process
+                    for direct in (True, False):
+                        with Client(cluster, direct_to_workers=direct) as c:
+                            cpu0 = time.process_time()
+                            share = dask_floor(c, len(variants), run_s, *shape)
+                            floor[direct] = (share, time.process_time() - cpu0)
             finally:
                 client.close()
                 cluster.close()
     ceilings.append(machine_ceiling(variants[:per], workers))
-    return ways, ceilings, t_start
+    return ways, ceilings, t_start, floor
 
 
 def of_ceiling(name: str, runs: int, wall: float, workers: int, ceilings: list, per: int) -> float:
@@ -242,8 +298,12 @@ def main(argv=None) -> int:
         # as long as each worker's share of the sweep: a VM's throughput over a 1-s burst
         # and over the sweep's length differ (1,000 runs gave 80-98 % of linear a minute apart)
         per = max(1, min(len(variants), args.ceiling_runs or len(variants) // args.workers))
-        reps = [repetition(variants, per, args.workers, with_serial=(k == 0)) for k in range(args.repeat)]
-    ways, ceilings, t_start = reps[0]
+        from wingflap.cosim import master
+
+        probe = master.run(variants[0])
+        shape = (probe.data.nbytes, probe.time.nbytes)
+        reps = [repetition(variants, per, args.workers, with_serial=(k == 0), shape=shape) for k in range(args.repeat)]
+    ways, ceilings, t_start, _floor = reps[0]
 
     serial = ways["serial (1 process)"]
     identical = all(w[2] == serial[2] for w in ways.values())
@@ -295,21 +355,34 @@ def main(argv=None) -> int:
     d_key = f"dask LocalCluster ({args.workers} workers)"
     shown = [p_key, d_key, f"{d_key}, defaults", "local processes, first sweep", "dask, first sweep on new workers"]
     shown.append("dask, first sweep on new workers, defaults")
-    fr = {k: [of_ceiling(k, args.runs, w[k][1], w[k][0], c, per) for w, c, _ in reps] for k in shown}
+    fr = {k: [of_ceiling(k, args.runs, w[k][1], w[k][0], c, per) for w, c, _, _ in reps] for k in shown}
     print(f"\nof ceiling in each of {args.repeat} measurements (each way between its own two ceilings):")
     for k, v in fr.items():
         print(f"  {k:<44} " + " ".join(f"{x:.0%}" for x in v) + f"   median {np.median(v):.0%}")
     print("serial CPU / CPU in each measurement:")
     for k in fr:
-        v = [cpu_serial / w[k][5] for w, _c, _t in reps]
+        v = [cpu_serial / w[k][5] for w, _c, _t, _f in reps]
         print(f"  {k:<44} " + " ".join(f"{x:.0%}" for x in v) + f"   median {np.median(v):.0%}")
-    identical = identical and all(w[k][2] == serial[2] for w, _c, _t in reps for k in w)
+    identical = identical and all(w[k][2] == serial[2] for w, _c, _t, _f in reps for k in w)
+    floors = [f[True][0] for _w, _c, _t, f in reps]
+    print(
+        f"Dask's own floor (null batches of this sweep's shape on the SHORT_RUNS cluster: each run's CPU time "
+        f"spun, {shape[0] / 1024:.1f} KiB of results a run, batched and in flight as a sweep's; no wingflap code): "
+        + " ".join(f"{x:.0%}" for x in floors)
+        + f" of linear, median {np.median(floors):.0%} (the ceilings above: the machine's own share of linear); "
+        "the client process's CPU s, results straight from the workers (SHORT_RUNS) / through the scheduler: "
+        + ", ".join(f"{f[True][1]:.2f} / {f[False][1]:.2f}" for _w, _c, _t, f in reps)
+        + " (floor "
+        + ", ".join(f"{f[True][0]:.0%} / {f[False][0]:.0%}" for _w, _c, _t, f in reps)
+        + ")"
+    )
     med = {k: float(np.median(v)) for k, v in fr.items()}
     ok = med[p_key] >= 0.9 and med[d_key] >= 0.9
     print(
         f"targets (median >= 90 % of the machine's ceiling, the second sweep on the same workers): processes "
         f"{med[p_key]:.0%} {'met' if med[p_key] >= 0.9 else 'MISSED'}, dask (cluster.SHORT_RUNS settings) "
-        f"{med[d_key]:.0%} {'met' if med[d_key] >= 0.9 else 'MISSED'}; with Dask's defaults "
+        f"{med[d_key]:.0%} {'met' if med[d_key] >= 0.9 else 'MISSED'} (Dask's own floor {np.median(floors):.0%}); "
+        f"with Dask's defaults "
         f"{med[shown[2]]:.0%}; first sweeps: spawning their processes {med[shown[3]]:.0%}, on new dask "
         f"workers {med[shown[4]]:.0%} ({med[shown[5]]:.0%} with the defaults); "
         f"results identical in every measurement: {identical}"
