@@ -72,6 +72,37 @@ def test_resume_after_ctrl_c_equals_an_uninterrupted_sweep(tmp_path, dist, monke
     _same_store(out, whole)
 
 
+def test_ctrl_c_while_the_figures_are_drawn_keeps_every_run(tmp_path, dist, monkeypatch):
+    """Ctrl-C or SIGTERM after the last run, while the sweep's figures are drawn (seconds, for a big
+    sweep): every run is kept for --resume, which runs none again and gives the store of
+    an uninterrupted sweep (the figures used to be drawn after the parts were merged,
+    when an interrupt discarded the whole store)."""
+    sc = _load(tmp_path, dist)
+    assert sc.sweep is not None and len(sc.sweep.points) > 1  # so the figures are drawn
+    whole = tmp_path / "whole"
+    sweep.run_all(sc, whole, workers=1, plot=False)
+
+    def interrupt(*a, **k):  # SIGTERM's exception: a KeyboardInterrupt escaping would stop pytest
+        raise sweep.Terminated
+
+    out = tmp_path / "store_test"
+    with monkeypatch.context() as m:
+        m.setattr(outputs, "sweep_figures", interrupt)
+        with pytest.raises(sweep.Interrupted) as e:
+            sweep.run_all(sc, out, workers=1, plot=True)
+    assert e.value.done == 12 and "--resume" in str(e.value)
+    kept = tmp_path / "store_test.incomplete"
+    assert kept.is_dir() and not out.exists()
+
+    ran = []
+    real_run = master.run
+    monkeypatch.setattr(master, "run", lambda v, **k: (ran.append(v.label), real_run(v, **k))[1])
+    summary = sweep.run_all(sc, out, workers=1, plot=True, resume=True)
+    assert ran == [] and summary.n_runs == 12 and not kept.exists()
+    assert any(str(p).endswith(".png") for p in summary.files.values())
+    _same_store(out, whole)
+
+
 def test_resume_after_the_client_was_killed(tmp_path, dist):
     """A client killed outright (SIGKILL) leaves its staging folder; --resume takes it."""
     import subprocess

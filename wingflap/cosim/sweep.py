@@ -356,6 +356,23 @@ def _resumable(out: Path):
     return None
 
 
+def _store_figures(sc: Scenario, folder) -> dict:
+    """The sweep's figures (outputs.sweep_figures) from the summary of the store being
+    written in folder (a ResultsFolder), columns named with their units."""
+    import json
+
+    from wingflap.results import store as _store
+
+    table = _store.summary_table(folder.path)
+    columns = {}
+    for f in table.schema:
+        if f.name in ("run", "key"):
+            continue
+        unit = json.loads(f.metadata[b"unit"]) if f.metadata and b"unit" in f.metadata else None
+        columns[f"{f.name} [{unit}]" if unit is not None else f.name] = table.column(f.name).to_pylist()
+    return _outputs.sweep_figures(sc, columns, folder.path, folder.target)
+
+
 def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, resume: bool) -> Summary:
     import hashlib
     import json
@@ -423,8 +440,13 @@ def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, res
 
         try:
             run_variants(variants, workers, scheduler, desc=sc.name, on_result=arrived, keep=False, skip=skip)
+            writer.flush()
+            # the figures from the parts, before they are merged: a Ctrl-C while they are
+            # drawn (seconds, for a big sweep) keeps every run for --resume
+            figures = _store_figures(sc, folder) if plot and sc.sweep is not None and len(sc.sweep.points) > 1 else {}
             # in the try too: until its last step finish keeps the parts that --resume adopts
             files = {k: str(folder.target / Path(v).name) for k, v in writer.finish(manifest).items()}
+            files.update(figures)
         except BaseException as e:
             # whole runs only: flush the buffered ones, keep the store for --resume
             writer.flush()
@@ -445,15 +467,6 @@ def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, res
             if isinstance(e, (KeyboardInterrupt, Terminated)):
                 raise Interrupted(done, len(variants), kept, sig, resumable=True) from None
             raise
-        if plot and sc.sweep is not None and len(sc.sweep.points) > 1:
-            table = _store.summary_table(folder.path)
-            columns = {}
-            for f in table.schema:
-                if f.name in ("run", "key"):
-                    continue
-                unit = json.loads(f.metadata[b"unit"]) if f.metadata and b"unit" in f.metadata else None
-                columns[f"{f.name} [{unit}]" if unit is not None else f.name] = table.column(f.name).to_pylist()
-            files.update(_outputs.sweep_figures(sc, columns, folder.path, folder.target))
         folder.commit()
     if source is not None:
         shutil.rmtree(source, ignore_errors=True)
