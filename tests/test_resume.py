@@ -40,6 +40,24 @@ def _same_store(a, b):
         assert np.array_equal(ha[n].to_numpy(), hb[n].to_numpy(), equal_nan=True), n
 
 
+def _stopped(sc, out, plot=False):
+    """Run the sweep into out, which must be interrupted: -> (the Interrupted, the kept folder)."""
+    with pytest.raises(sweep.Interrupted) as e:
+        sweep.run_all(sc, out, workers=1, plot=plot)
+    assert "--resume" in str(e.value)
+    kept = out.parent / f"{out.name}.incomplete"
+    assert kept.is_dir() and not out.exists()
+    return e.value, kept
+
+
+def _counted_runs(monkeypatch) -> list:
+    """The labels master.run runs from now on."""
+    ran = []
+    real_run = master.run
+    monkeypatch.setattr(master, "run", lambda v, **k: (ran.append(v.label), real_run(v, **k))[1])
+    return ran
+
+
 def test_resume_after_ctrl_c_equals_an_uninterrupted_sweep(tmp_path, dist, monkeypatch):
     sc = _load(tmp_path, dist)
     whole = tmp_path / "whole"
@@ -56,16 +74,11 @@ def test_resume_after_ctrl_c_equals_an_uninterrupted_sweep(tmp_path, dist, monke
         return real_row(*a, **k)
 
     monkeypatch.setattr(outputs, "store_row", stop_at_5)
-    with pytest.raises(sweep.Interrupted) as e:
-        sweep.run_all(sc, out, workers=1, plot=False)
-    assert e.value.done == 5 and "--resume" in str(e.value)
-    kept = tmp_path / "store_test.incomplete"
-    assert kept.is_dir() and not out.exists()
+    stop, kept = _stopped(sc, out)
+    assert stop.done == 5
     monkeypatch.setattr(outputs, "store_row", real_row)
 
-    ran = []
-    real_run = master.run
-    monkeypatch.setattr(master, "run", lambda v, **k: (ran.append(v.label), real_run(v, **k))[1])
+    ran = _counted_runs(monkeypatch)
     summary = sweep.run_all(sc, out, workers=1, plot=False, resume=True)
     assert len(ran) == 7 and summary.n_runs == 12  # the 5 stored runs were not run again
     assert not kept.exists()
@@ -73,10 +86,10 @@ def test_resume_after_ctrl_c_equals_an_uninterrupted_sweep(tmp_path, dist, monke
 
 
 def test_ctrl_c_while_the_figures_are_drawn_keeps_every_run(tmp_path, dist, monkeypatch):
-    """Ctrl-C or SIGTERM after the last run, while the sweep's figures are drawn (seconds, for a big
-    sweep): every run is kept for --resume, which runs none again and gives the store of
-    an uninterrupted sweep (the figures used to be drawn after the parts were merged,
-    when an interrupt discarded the whole store)."""
+    """Ctrl-C or SIGTERM after the last run, while the sweep's figures are drawn (seconds,
+    for a big sweep): every run is kept for --resume, which runs none again and gives the
+    store of an uninterrupted sweep (the figures used to be drawn after the parts were
+    merged, when an interrupt discarded the whole store)."""
     sc = _load(tmp_path, dist)
     assert sc.sweep is not None and len(sc.sweep.points) > 1  # so the figures are drawn
     whole = tmp_path / "whole"
@@ -88,15 +101,10 @@ def test_ctrl_c_while_the_figures_are_drawn_keeps_every_run(tmp_path, dist, monk
     out = tmp_path / "store_test"
     with monkeypatch.context() as m:
         m.setattr(outputs, "sweep_figures", interrupt)
-        with pytest.raises(sweep.Interrupted) as e:
-            sweep.run_all(sc, out, workers=1, plot=True)
-    assert e.value.done == 12 and "--resume" in str(e.value)
-    kept = tmp_path / "store_test.incomplete"
-    assert kept.is_dir() and not out.exists()
+        stop, kept = _stopped(sc, out, plot=True)
+    assert stop.done == 12
 
-    ran = []
-    real_run = master.run
-    monkeypatch.setattr(master, "run", lambda v, **k: (ran.append(v.label), real_run(v, **k))[1])
+    ran = _counted_runs(monkeypatch)
     summary = sweep.run_all(sc, out, workers=1, plot=True, resume=True)
     assert ran == [] and summary.n_runs == 12 and not kept.exists()
     assert any(str(p).endswith(".png") for p in summary.files.values())
