@@ -356,23 +356,6 @@ def _resumable(out: Path):
     return None
 
 
-def _store_figures(sc: Scenario, folder) -> dict:
-    """The sweep's figures (outputs.sweep_figures) from the summary of the store being
-    written in folder (a ResultsFolder), columns named with their units."""
-    import json
-
-    from wingflap.results import store as _store
-
-    table = _store.summary_table(folder.path)
-    columns = {}
-    for f in table.schema:
-        if f.name in ("run", "key"):
-            continue
-        unit = json.loads(f.metadata[b"unit"]) if f.metadata and b"unit" in f.metadata else None
-        columns[f"{f.name} [{unit}]" if unit is not None else f.name] = table.column(f.name).to_pylist()
-    return _outputs.sweep_figures(sc, columns, folder.path, folder.target)
-
-
 def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, resume: bool) -> Summary:
     import hashlib
     import json
@@ -441,11 +424,15 @@ def _run_into_store(sc: Scenario, out: Path, workers, scheduler, plot: bool, res
         try:
             run_variants(variants, workers, scheduler, desc=sc.name, on_result=arrived, keep=False, skip=skip)
             writer.flush()
-            # the figures from the parts, before they are merged: a Ctrl-C while they are
-            # drawn (seconds, for a big sweep) keeps every run for --resume
-            figures = _store_figures(sc, folder) if plot and sc.sweep is not None and len(sc.sweep.points) > 1 else {}
+            table = _store.summary_table(folder.path)
+            figures = {}
+            if plot and sc.sweep is not None and len(sc.sweep.points) > 1:
+                # from the parts, before they are merged: a Ctrl-C while they are drawn
+                # (seconds, for a big sweep) keeps every run for --resume
+                columns = _store.headed_columns(table, skip=("run", "key"))
+                figures = _outputs.sweep_figures(sc, columns, folder.path, folder.target)
             # in the try too: until its last step finish keeps the parts that --resume adopts
-            files = {k: str(folder.target / Path(v).name) for k, v in writer.finish(manifest).items()}
+            files = {k: str(folder.target / Path(v).name) for k, v in writer.finish(manifest, table).items()}
             files.update(figures)
         except BaseException as e:
             # whole runs only: flush the buffered ones, keep the store for --resume

@@ -94,13 +94,14 @@ class StoreWriter:
         self.stored += len(self.buffer)
         self.buffer = []
 
-    def finish(self, manifest: dict) -> dict:
+    def finish(self, manifest: dict, table=None) -> dict:
         """Flush, merge the summary parts into summary.parquet (run order) and write
-        summary.csv and manifest.json; {"summary_parquet": path, ...} (paths in the folder)."""
+        summary.csv and manifest.json; {"summary_parquet": path, ...} (paths in the folder).
+        table: summary_table(folder) if the caller read it after the last flush."""
         import shutil
         import pyarrow.parquet as pq
         self.flush()
-        table = summary_table(self.folder)
+        table = summary_table(self.folder) if table is None else table
         with _files.atomic_path(self.folder / SUMMARY) as tmp:
             pq.write_table(table, tmp, compression="zstd")
         _write_summary_csv(self.folder / "summary.csv", table)
@@ -176,19 +177,23 @@ def adopt(source, folder) -> int:
     return moved
 
 
-def _write_summary_csv(path, table):
-    """summary.csv: the summary with each column's unit in its header."""
-    rows = []
-    headers = []
+def headed_columns(table, skip=("key",)) -> dict:
+    """{column name with its unit in brackets ("V [m/s]"): its values} of a summary
+    table (pyarrow, units in the column metadata), the columns in skip left out."""
+    out = {}
     for f in table.schema:
-        if f.name == "key":
+        if f.name in skip:
             continue
         unit = json.loads(f.metadata[b"unit"]) if f.metadata and b"unit" in f.metadata else None
-        headers.append((f.name, f"{f.name} [{unit}]" if unit is not None else f.name))
-    data = {f.name: table.column(f.name).to_pylist() for f in table.schema}
-    for k in range(table.num_rows):
-        rows.append({h: (None if isinstance(data[c][k], float) and np.isnan(data[c][k]) else data[c][k])
-                     for c, h in headers})
+        out[f"{f.name} [{unit}]" if unit is not None else f.name] = table.column(f.name).to_pylist()
+    return out
+
+
+def _write_summary_csv(path, table):
+    """summary.csv: the summary with each column's unit in its header."""
+    data = headed_columns(table)
+    rows = [{h: (None if isinstance(v[k], float) and np.isnan(v[k]) else v[k]) for h, v in data.items()}
+            for k in range(table.num_rows)]
     _files.write_table(path, rows)
 
 
